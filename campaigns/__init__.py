@@ -1,0 +1,1 @@
+"""Scenario campaigns: schema, closed-loop runner, NNS metrics, results store, reports."""

@@ -1,0 +1,1 @@
+"""Trajectory tracking: vehicle models, the LTV-MPC on OSQP, reference controllers, tuning."""
