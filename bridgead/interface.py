@@ -11,7 +11,7 @@ z forward. SI units throughout.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from enum import Enum
+from enum import StrEnum
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -29,7 +29,7 @@ ACTOR_CLASSES: tuple[str, ...] = ("car", "truck", "bus", "motorcycle", "cyclist"
 MAP_CLASSES: tuple[str, ...] = ("lane_divider", "road_boundary", "ped_crossing")
 
 
-class Command(str, Enum):
+class Command(StrEnum):
     """Navigation command, as NeuroNCAP derives it from the route (DESIGN.md)."""
 
     LEFT = "left"
