@@ -113,7 +113,10 @@ class PlanAux:
     boxes: (N, 7) x, y, z, l, w, h, yaw; box_scores (N,); box_classes N names;
     track_ids (N,) ints. motion: (N, M_mot, T_MOT, 2) predicted positions, motion_scores
     (N, M_mot). plan_modes: (M, T_PLAN, 2), plan_scores (M,), chosen_mode index into them.
-    map_polylines: list of (P, 2), map_classes, map_scores.
+    map_polylines: list of (P, 2), map_classes, map_scores. plan_mode_commands (M,) optional:
+    the NeuroNCAP command index (RIGHT 0, LEFT 1, STRAIGHT 2) each planning mode serves, for
+    planners whose modes are grouped by command (the safety layer then re-scores within the
+    current command's group); None: every mode serves the current command.
     """
 
     boxes: np.ndarray | None = None
@@ -128,6 +131,7 @@ class PlanAux:
     map_polylines: list[np.ndarray] | None = None
     map_classes: list[str] | None = None
     map_scores: np.ndarray | None = None
+    plan_mode_commands: np.ndarray | None = None
 
 
 @dataclass

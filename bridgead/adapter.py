@@ -1,0 +1,146 @@
+"""BridgeADPlanner: the BridgeAD model behind the `Planner` protocol (bridgead/interface.py).
+
+It resizes the six images to the configuration's input size (scaling K to match), feeds
+ego status and the command, keeps the model's memory queue and instance bank across the
+frames of one run, clears them on reset(), and returns the plan with its aux outputs.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from bridgead.interface import ACTOR_CLASSES, CAMERA_NAMES, MAP_CLASSES, Observation, Plan, PlanAux
+from bridgead.model import geometry as geo
+from bridgead.model.bridgead import BridgeAD
+from bridgead.model.checkpoint import load_checkpoint
+from bridgead.model.config import BridgeADConfig, apply_ablation, get_config
+
+DEFAULT_CHECKPOINT = Path(__file__).resolve().parent / "checkpoints" / "bridgead_cpu.pt"
+
+
+class BridgeADPlanner:
+    """Planner adapter. `config`: "cpu" | "paper" | a BridgeADConfig | None (the checkpoint's own).
+
+    checkpoint None loads the shipped default (bridgead/checkpoints/bridgead_cpu.pt) for
+    the cpu configuration; without one it raises unless allow_random_init=True (tests).
+    Aux outputs keep boxes and map elements whose score is at least `score_threshold`.
+    """
+
+    name = "bridgead"
+    privileged = False
+
+    def __init__(self, checkpoint: str | Path | None = None, config: str | BridgeADConfig | None = "cpu",
+                 device: str = "cpu", num_threads: int = 1, allow_random_init: bool = False,
+                 ablation: str | None = None, score_threshold: float = 0.3, seed: int = 0) -> None:
+        if num_threads < 1:
+            raise ValueError(f"num_threads must be >= 1, got {num_threads}")
+        if str(device).startswith("cuda") and not torch.cuda.is_available():
+            raise ValueError(f"device {device!r} requested but CUDA is not available")
+        self.device = torch.device(device)
+        self.num_threads = num_threads
+        self.score_threshold = score_threshold
+        torch.set_num_threads(num_threads)
+        cfg = get_config(config) if isinstance(config, str) else config
+        if cfg is not None and ablation is not None:
+            cfg = apply_ablation(cfg, ablation)
+        if checkpoint is None and (cfg is None or cfg.name == "cpu") and DEFAULT_CHECKPOINT.is_file():
+            checkpoint = DEFAULT_CHECKPOINT
+        if checkpoint is not None:
+            self.model, self.metadata = load_checkpoint(checkpoint, cfg, self.device)
+            self.checkpoint = Path(checkpoint)
+        elif allow_random_init:
+            if cfg is None:
+                raise ValueError("config=None needs a checkpoint to take the configuration from")
+            torch.manual_seed(seed)
+            self.model = BridgeAD(cfg).to(self.device).eval()
+            self.metadata = {"random_init": True, "seed": seed}
+            self.checkpoint = None
+        else:
+            raise ValueError(f"no BridgeAD checkpoint given and no shipped default at {DEFAULT_CHECKPOINT}; "
+                             "pass checkpoint=PATH (train one with the training command), or "
+                             "allow_random_init=True to plan with untrained weights on purpose")
+        self.config: BridgeADConfig = self.model.config
+
+    def reset(self) -> None:
+        self.model.reset_memory()
+
+    # --- observation -> model inputs ------------------------------------------------
+    def prepare(self, obs: Observation) -> tuple[torch.Tensor, ...]:
+        """Model inputs for one observation, batch 1 (images resized, K scaled)."""
+        cfg = self.config
+        names = set(obs.images)
+        if names != set(CAMERA_NAMES):
+            raise ValueError(f"observation has cameras {sorted(names)}, "
+                             f"expected exactly {list(CAMERA_NAMES)}")
+        missing_cal = set(CAMERA_NAMES) - set(obs.calibration)
+        if missing_cal:
+            raise ValueError(f"observation calibration lacks cameras {sorted(missing_cal)}")
+        dst = (cfg.image_width, cfg.image_height)
+        images, intrinsics, cam2ego = [], [], []
+        for cam in CAMERA_NAMES:
+            img = np.asarray(obs.images[cam])
+            if img.ndim != 3 or img.shape[2] != 3:
+                raise ValueError(f"image {cam} has shape {img.shape}, expected (H, W, 3)")
+            t = torch.from_numpy(np.ascontiguousarray(img)).permute(2, 0, 1).float()[None] / 255.0
+            if (img.shape[1], img.shape[0]) != dst:
+                t = F.interpolate(t, size=(dst[1], dst[0]), mode="bilinear", align_corners=False,
+                                  antialias=True)
+            images.append(t[0])
+            K, c2e = obs.calibration[cam]
+            K = np.asarray(K, dtype=np.float64)
+            if K.shape != (3, 3) or np.asarray(c2e).shape != (4, 4):
+                raise ValueError(f"calibration of {cam} must be K (3, 3) and cam2ego (4, 4)")
+            intrinsics.append(geo.scale_intrinsics(K, (img.shape[1], img.shape[0]), dst))
+            cam2ego.append(np.asarray(c2e, dtype=np.float64))
+        es = obs.ego_state
+        status = geo.ego_status_vector(es.speed, es.yaw_rate, es.acceleration)
+        if not np.all(np.isfinite(status)):
+            raise ValueError("ego state contains NaN or infinite values")
+        dev = self.device
+        return (torch.stack(images)[None].to(dev),
+                torch.as_tensor(np.stack(intrinsics), dtype=torch.float32, device=dev)[None],
+                torch.as_tensor(np.stack(cam2ego), dtype=torch.float32, device=dev)[None],
+                torch.as_tensor(np.asarray(obs.ego2world, dtype=np.float64), device=dev)[None],
+                torch.tensor([float(obs.timestamp)], dtype=torch.float64, device=dev),
+                torch.as_tensor(status, device=dev)[None],
+                torch.tensor([obs.command.neuroncap_index], dtype=torch.long, device=dev))
+
+    # --- plan ---------------------------------------------------------------------------
+    @torch.no_grad()
+    def plan(self, observation: Observation) -> Plan:
+        torch.set_num_threads(self.num_threads)
+        out = self.model(*self.prepare(observation))
+        return self._to_plan(out)
+
+    def _to_plan(self, out: dict) -> Plan:
+        def np_(x: torch.Tensor) -> np.ndarray:
+            return x[0].detach().cpu().numpy()
+
+        keep = np_(out["box_scores"]) >= self.score_threshold
+        boxes = np_(out["boxes"]).astype(np.float64)
+        map_cls_logits = out["map"][-1]["cls"][0]
+        map_scores, map_labels = map_cls_logits.sigmoid().max(dim=-1)
+        map_keep = (map_scores >= self.score_threshold).cpu().numpy()
+        map_points = out["map"][-1]["points"][0].cpu().numpy().astype(np.float64)
+        labels = np_(out["box_classes"])
+        aux = PlanAux(
+            boxes=boxes[keep, :7],
+            box_scores=np_(out["box_scores"])[keep].astype(np.float64),
+            box_classes=[ACTOR_CLASSES[int(c)] for c in labels[keep]],
+            track_ids=np_(out["track_ids"])[keep].astype(np.int64),
+            motion=np_(out["motion"])[keep].astype(np.float64),
+            motion_scores=np_(torch.softmax(out["motion_scores"], dim=-1))[keep].astype(np.float64),
+            plan_modes=np_(out["plan_modes"]).astype(np.float64),
+            plan_scores=torch.sigmoid(out["plan_scores"][0]).cpu().numpy().astype(np.float64),
+            chosen_mode=int(out["plan_mode_index"][0]),
+            map_polylines=[map_points[i] for i in np.flatnonzero(map_keep)],
+            map_classes=[MAP_CLASSES[int(c)] for c in map_labels.cpu().numpy()[map_keep]],
+            map_scores=map_scores.cpu().numpy()[map_keep].astype(np.float64),
+        )
+        plan = Plan(trajectory=np_(out["plan"]).astype(np.float64), aux=aux)
+        plan.validate()
+        return plan

@@ -1,0 +1,67 @@
+"""`bridgead datagen --out DIR --scenes N --seed S`: expert-driven training data.
+
+Scenes of up to 20 s on every world and route (campaigns/datagen/scenes.py lists the
+traffic and encounter ranges), key frames at 2 Hz, one checksummed shard per scene.
+Resumable: rerunning the same command generates only missing or damaged scenes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"size {text!r} is not WxH, e.g. 256x96") from None
+    if not (16 <= w <= 4096 and 16 <= h <= 4096):
+        raise argparse.ArgumentTypeError(f"size {text!r} out of range (16..4096 each)")
+    return w, h
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--out", type=Path, required=True, help="dataset directory (keep it outside git)")
+    parser.add_argument("--scenes", type=int, required=True,
+                        help="number of scenes (about 40 key frames each)")
+    parser.add_argument("--seed", type=int, required=True,
+                        help="dataset seed (held-out splits use their own)")
+    parser.add_argument("--workers", type=int, default=1, help="parallel local processes (default 1)")
+    parser.add_argument("--render-size", type=_size, default=(704, 256),
+                        help="camera render size WxH (default 704x256, the campaigns' size)")
+    parser.add_argument("--store-size", type=_size, default=(256, 96),
+                        help="stored image size WxH (default 256x96, the cpu model's input)")
+    parser.add_argument("--jpeg-quality", type=int, default=90)
+    parser.add_argument("--max-duration", type=float, default=None,
+                        help="cap every scene at this many seconds (smoke runs, tests)")
+    parser.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
+
+
+def main(args: argparse.Namespace) -> int:
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    import torch  # noqa: F401  (before MuJoCo's EGL context: DESIGN.md, known pitfalls)
+    import torch._dynamo  # noqa: F401
+
+    from campaigns.datagen.generate import GenerateOptions, generate
+
+    if not 1 <= args.jpeg_quality <= 100:
+        print(f"bridgead datagen: --jpeg-quality {args.jpeg_quality} is not in 1..100", file=sys.stderr)
+        return 2
+    try:
+        opts = GenerateOptions(out=args.out, scenes=args.scenes, seed=args.seed, workers=args.workers,
+                               render_size=args.render_size, store_size=args.store_size,
+                               jpeg_quality=args.jpeg_quality, max_duration_s=args.max_duration)
+        summary = generate(opts)
+    except ValueError as exc:
+        print(f"bridgead datagen: {exc}", file=sys.stderr)
+        return 2
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(f"{summary['scenes']} scenes ({summary['frames']} key frames) in {summary['out']}; "
+              f"{summary['generated_now']} generated now, {summary['errors']} failed", file=sys.stderr)
+    return 1 if summary["errors"] else 0

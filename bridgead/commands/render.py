@@ -1,0 +1,50 @@
+"""`bridgead render WORLD --out DIR [--width W --height H] [--route NAME]`: the six camera
+images of a world's start state as PNGs, and calibration.json
+(`{CAMERA: {"K": 3x3, "cam2ego": 4x4, "width": W, "height": H}}`)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("world", help="world name (straight, curve, junction)")
+    parser.add_argument("--out", required=True, help="output directory (created)")
+    parser.add_argument("--width", type=int, default=704, help="image width, pixels (default 704)")
+    parser.add_argument("--height", type=int, default=256, help="image height, pixels (default 256)")
+    parser.add_argument("--route", default=None, help="ego route (default: the world's default)")
+    parser.add_argument("--speed", type=float, default=0.0, help="ego speed at the start, m/s")
+
+
+def main(args: argparse.Namespace) -> int:
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    import cv2
+
+    from worlds import WorldError, build_world
+
+    try:
+        world = build_world(args.world, route=args.route, ego_speed=args.speed,
+                            render_size=(args.width, args.height))
+    except WorldError as exc:
+        print(f"bridgead render: {exc}", file=sys.stderr)
+        return 2
+    try:
+        images = world.render()
+        calib = world.calibration()
+    finally:
+        world.close()
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    for name, img in images.items():
+        if not cv2.imwrite(str(out / f"{name}.png"), img[:, :, ::-1]):
+            print(f"bridgead render: could not write {out / (name + '.png')}", file=sys.stderr)
+            return 1
+    data = {name: {"K": K.tolist(), "cam2ego": T.tolist(), "width": args.width, "height": args.height}
+            for name, (K, T) in calib.items()}
+    (out / "calibration.json").write_text(json.dumps(data, indent=2))
+    print(f"wrote {len(images)} images and calibration.json to {out}", file=sys.stderr)
+    return 0

@@ -1,0 +1,73 @@
+"""`bridgead train --data DIR --config cpu --out CKPT [--ablation NAME ...] [--init CKPT]`.
+
+Two stages (perception, then end to end) unless --init gives a stage-1 checkpoint, in
+which case only stage 2 is trained from it (how the ablations share stage 1). Rerunning
+the same command after an interruption resumes from CKPT.state.pt. Progress with the
+loss terms goes to stderr; the per-step losses to CKPT.log.jsonl.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    from bridgead.model.config import ABLATIONS, CONFIGS
+
+    parser.add_argument("--data", type=Path, required=True, help="dataset directory from `bridgead datagen`")
+    parser.add_argument("--config", default="cpu", choices=sorted(CONFIGS), help="model configuration")
+    parser.add_argument("--out", type=Path, required=True, help="output checkpoint (.pt)")
+    parser.add_argument("--ablation", action="append", default=[], choices=sorted(ABLATIONS),
+                        help="switch a module off (repeatable)")
+    parser.add_argument("--init", type=Path, default=None,
+                        help="stage-1 checkpoint: skip stage 1, train stage 2 from it")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--batch-size", type=int, default=2, help="parallel scene streams per step")
+    parser.add_argument("--stage1-steps", type=int, default=3000)
+    parser.add_argument("--stage2-steps", type=int, default=3000)
+    parser.add_argument("--lr", type=float, default=4e-4)
+    parser.add_argument("--weight-decay", type=float, default=1e-3)
+    parser.add_argument("--warmup-steps", type=int, default=100)
+    parser.add_argument("--grad-clip", type=float, default=10.0)
+    parser.add_argument("--checkpoint-every", type=int, default=200, help="steps between resume checkpoints")
+    parser.add_argument("--device", default="auto", help="auto (cuda when available), cpu, cuda[:N]")
+    parser.add_argument("--threads", type=int, default=None, help="torch CPU threads")
+    parser.add_argument("--time-limit", type=float, default=None,
+                        help="save a resumable state and stop after this many seconds")
+    parser.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
+
+
+def main(args: argparse.Namespace) -> int:
+    from pydantic import ValidationError
+
+    from bridgead.training import TrainingDiverged, TrainOptions, train
+
+    try:
+        opts = TrainOptions(data=args.data, out=args.out, config=args.config, ablations=tuple(args.ablation),
+                            init=args.init, seed=args.seed, batch_size=args.batch_size,
+                            stage1_steps=args.stage1_steps, stage2_steps=args.stage2_steps, lr=args.lr,
+                            weight_decay=args.weight_decay, warmup_steps=args.warmup_steps,
+                            grad_clip=args.grad_clip, checkpoint_every=args.checkpoint_every,
+                            device=args.device, num_threads=args.threads, time_limit_s=args.time_limit)
+    except ValidationError as exc:
+        print(f"bridgead train: invalid options: {exc}", file=sys.stderr)
+        return 2
+    try:
+        results = train(opts)
+    except (FileNotFoundError, ValueError) as exc:
+        print(f"bridgead train: {exc}", file=sys.stderr)
+        return 2
+    except TrainingDiverged as exc:
+        print(f"bridgead train: {exc}", file=sys.stderr)
+        return 3
+    finished = bool(results) and results[-1].stage == 2 and not Path(str(opts.out) + ".state.pt").exists()
+    summary = {"out": str(opts.out), "finished": finished, "stages": [r.__dict__ for r in results]}
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        state = "finished" if finished else "interrupted (rerun to resume)"
+        print(f"training {state}; checkpoint {opts.out}", file=sys.stderr)
+    return 0

@@ -1,0 +1,101 @@
+"""Open-loop planning metrics: L2 displacement and box collision rate at 1/2/3 s.
+
+L2 (VAD's and SparseDrive's evaluation, which BridgeAD follows): for horizon h in
+{1, 2, 3} s, the error of a frame is the mean over the waypoints up to h (2h waypoints
+at 2 Hz) of the Euclidean distance between planned and ground-truth ego positions;
+the metric is its mean over frames with valid ground truth. "avg" is the mean of the
+three horizons.
+
+Collision rate (BEV-Planner, Li et al. 2024, and SparseDrive's planning metric): the
+ego's box (its length/width, centred ahead of the rear axle by the stored offset, with
+the heading of the planned path at that waypoint) is placed at each planned waypoint
+and tested for overlap against every ground-truth agent's box at the same future time
+(its future centre, its size, the heading of its future motion). The rate at horizon
+h is the mean over frames and over the waypoints up to h of the per-waypoint collision
+indicator.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from bridgead.data.format import KeyFrame
+from bridgead.evaluation.boxes import bev_corners, rectangles_overlap
+
+HORIZONS_S = (1, 2, 3)
+STEPS_PER_S = 2
+
+
+def _headings(path: np.ndarray, start_heading: float) -> np.ndarray:
+    """(T,) heading at each point of a (T, 2) path, from the displacement into it."""
+    prev = np.vstack([[0.0, 0.0], path[:-1]])
+    d = path - prev
+    headings = np.empty(len(path))
+    last = start_heading
+    for i, (dx, dy) in enumerate(d):
+        if math.hypot(dx, dy) > 0.05:          # standing still keeps the previous heading
+            last = math.atan2(dy, dx)
+        headings[i] = last
+    return headings
+
+
+def _agent_yaws(frame: KeyFrame, agent: int) -> np.ndarray:
+    fut = frame.gt_future[agent]
+    start = frame.gt_boxes[agent, :2]
+    prev = np.vstack([start, fut[:-1]])
+    yaws = np.empty(len(fut))
+    last = float(frame.gt_boxes[agent, 6])
+    for t in range(len(fut)):
+        d = fut[t] - prev[t]
+        if math.hypot(*d) > 0.05:
+            last = math.atan2(d[1], d[0])
+        yaws[t] = last
+    return yaws
+
+
+def collisions(frame: KeyFrame, plan: np.ndarray) -> np.ndarray:
+    """(T_plan,) bool: does the ego box at planned waypoint t overlap an agent's box at time t?"""
+    length, width = frame.ego_size
+    headings = _headings(plan, 0.0)
+    hits = np.zeros(len(plan), bool)
+    agent_yaws = [_agent_yaws(frame, a) for a in range(len(frame.gt_boxes))]
+    for t, ((x, y), h) in enumerate(zip(plan, headings, strict=True)):
+        cx, cy = x + frame.ego_box_offset * math.cos(h), y + frame.ego_box_offset * math.sin(h)
+        ego = bev_corners(cx, cy, length, width, h)
+        for a in range(len(frame.gt_boxes)):
+            if not frame.gt_future_valid[a, t]:
+                continue
+            ax, ay = frame.gt_future[a, t]
+            if math.hypot(ax - cx, ay - cy) > length + frame.gt_boxes[a, 3] + 1.0:
+                continue                                      # too far to touch
+            other = bev_corners(ax, ay, frame.gt_boxes[a, 3], frame.gt_boxes[a, 4], agent_yaws[a][t])
+            if rectangles_overlap(ego, other):
+                hits[t] = True
+                break
+    return hits
+
+
+def planning_metrics(frames: list[KeyFrame], plans: list[np.ndarray]) -> dict[str, float]:
+    """L2 (m) and collision rate at 1/2/3 s and averaged, over frames with full ego futures."""
+    l2 = {h: [] for h in HORIZONS_S}
+    col = {h: [] for h in HORIZONS_S}
+    for frame, plan in zip(frames, plans, strict=True):
+        plan = np.asarray(plan, np.float64)
+        valid = np.asarray(frame.ego_future_valid, bool)
+        dist = np.linalg.norm(plan - frame.ego_future, axis=1)
+        hit = collisions(frame, plan)
+        for h in HORIZONS_S:
+            n = h * STEPS_PER_S
+            if valid[:n].all():
+                l2[h].append(dist[:n].mean())
+                col[h].append(hit[:n].mean())
+    out: dict[str, float] = {}
+    for h in HORIZONS_S:
+        out[f"plan_l2_{h}s"] = float(np.mean(l2[h])) if l2[h] else float("nan")
+        out[f"plan_collision_{h}s"] = float(np.mean(col[h])) if col[h] else float("nan")
+    out["plan_l2_avg"] = float(np.mean([out[f"plan_l2_{h}s"] for h in HORIZONS_S]))
+    out["plan_collision_avg"] = float(np.mean([out[f"plan_collision_{h}s"] for h in HORIZONS_S]))
+    out["plan_frames"] = len(l2[HORIZONS_S[-1]])
+    return out

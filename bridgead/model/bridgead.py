@@ -1,0 +1,219 @@
+"""BridgeAD (Zhang et al., CVPR 2025): the top module.
+
+images -> ImageEncoder -> DetectionDecoder (instance bank: tracking) -> Mot2DetFusion
+       -> MapDecoder -> AgentInteraction ([objects; ego] with the map)
+       -> MotionModule (history-enhanced) -> PlanningModule (history-enhanced, Mot2Plan)
+       -> command-based selection; the memory queue caches Q_mot and Q_plan per stream.
+
+Shapes: B streams, Cam 6 cameras, N object queries, Nm map queries, M motion modes,
+Mp planning queries (plan_modes x 3 commands), T_mot, T_plan, C channels.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from bridgead.model import geometry as geo
+from bridgead.model.backbone import ImageEncoder
+from bridgead.model.config import BridgeADConfig
+from bridgead.model.detection import DetectionDecoder
+from bridgead.model.instance_bank import InstanceBank
+from bridgead.model.layers import mlp
+from bridgead.model.losses import BridgeADLoss
+from bridgead.model.mapping import MapDecoder
+from bridgead.model.memory import MemoryQueue
+from bridgead.model.motion_planning import AgentInteraction, Mot2DetFusion, MotionModule, PlanningModule
+
+# Rough scales of speed (m/s), yaw rate (rad/s), accelerations (m/s^2) so the ego MLP sees O(1) inputs.
+EGO_STATUS_SCALE = (10.0, 0.5, 3.0, 3.0)
+
+
+class EgoQuery(nn.Module):
+    """Ego query (B, C): learned embedding + front-camera context + ego status (speed, yaw rate, accel)."""
+
+    def __init__(self, config: BridgeADConfig) -> None:
+        super().__init__()
+        c = config.embed_dims
+        self.embed = nn.Parameter(torch.zeros(c))
+        self.pos = nn.Parameter(torch.randn(c) * 0.1)
+        self.context = nn.Linear(c, c)
+        self.use_status = config.use_ego_status
+        d = config.ego_status_dim
+        scale = torch.ones(d)
+        scale[:min(d, len(EGO_STATUS_SCALE))] = torch.tensor(EGO_STATUS_SCALE[:d])
+        self.register_buffer("scale", scale, persistent=False)
+        self.status = mlp(d, c, c) if config.use_ego_status else None
+
+    def forward(self, ego_status: torch.Tensor, front_feature: torch.Tensor) -> torch.Tensor:
+        """ego_status (B, D); front_feature (B, C, h, w) of CAM_FRONT's coarsest level."""
+        q = self.embed + self.context(front_feature.mean(dim=(-1, -2)))
+        if self.status is not None:
+            q = q + self.status(ego_status / self.scale)
+        return q
+
+
+class BridgeAD(nn.Module):
+    def __init__(self, config: BridgeADConfig) -> None:
+        super().__init__()
+        self.config = config.validate()
+        self.encoder = ImageEncoder(config)
+        self.instance_bank = InstanceBank(config)
+        self.detection = DetectionDecoder(config)
+        self.mot2det = Mot2DetFusion(config) if config.mot2det else None
+        self.mapping = MapDecoder(config)
+        self.ego_query = EgoQuery(config)
+        self.interaction = nn.ModuleList(AgentInteraction(config)
+                                         for _ in range(config.num_interaction_layers))
+        self.motion = MotionModule(config)
+        self.planning = PlanningModule(config)
+        cached = min(config.t_mot, config.t_m2m + config.memory_frames)
+        self.memory = MemoryQueue(config.memory_frames, cached, config.t_plan)
+        self.criterion = BridgeADLoss(config)
+
+    # --- state -------------------------------------------------------------------
+    def reset_memory(self, mask: torch.Tensor | None = None) -> None:
+        """Clear the memory queue and instance bank of all streams, or those where mask (B,) is True."""
+        if mask is not None:
+            mask = torch.as_tensor(mask, dtype=torch.bool).reshape(-1)
+        self.instance_bank.reset(mask)
+        self.memory.reset(mask)
+
+    def detach_memory(self) -> None:
+        """The memory queue and instance bank store detached tensors already; kept for trainers."""
+        for store in (self.instance_bank.state, self.memory.state):
+            if store is not None:
+                for key, value in store.items():
+                    store[key] = value.detach()
+
+    def loss(self, out: dict, targets: dict, stage: int | None = None) -> dict[str, torch.Tensor]:
+        return self.criterion(out, targets, stage)
+
+    # --- forward -------------------------------------------------------------------
+    def forward(self, images: torch.Tensor, intrinsics: torch.Tensor, cam2ego: torch.Tensor,
+                ego2world: torch.Tensor, timestamp: torch.Tensor, ego_status: torch.Tensor,
+                command: torch.Tensor) -> dict:
+        cfg = self.config
+        validate_inputs(cfg, images, intrinsics, cam2ego, ego2world, timestamp, ego_status, command)
+        b = images.shape[0]
+        dev = images.device
+        ego2world = ego2world.to(dev)
+        timestamp = timestamp.to(dev)
+        command = command.to(dev).long()
+        feats = self.encoder(images.float())                                             # [(B, Cam, C, h, w)]
+        img = {"features": feats, "intrinsics": intrinsics.to(dev).float(),
+               "cam2ego": cam2ego.to(dev).float(),
+               "image_wh": (cfg.image_width, cfg.image_height)}
+
+        # detection and tracking
+        self.memory.check_batch(b)
+        bank = self.instance_bank.get(b, ego2world, timestamp)
+        temp = None
+        if bool(bank["temp_valid"].any()):
+            temp = {"feature": bank["temp_feature"], "anchor": bank["temp_anchor"],
+                    "valid": bank["temp_valid"]}
+        feature, anchor, det_outputs = self.detection(bank["feature"], bank["anchor"], temp, img)
+        track_ids = bank["track_ids"]
+        history = self.memory.motion_history(track_ids, cfg.t_m2m, cfg.embed_dims)
+        if self.mot2det is not None:
+            feature, anchor, cls = self.mot2det(feature, anchor, self.detection.anchor_encoder(anchor),
+                                                history["m2d"], history["valid"])
+            det_outputs.append({"anchor": anchor, "cls": cls})
+        confidence = det_outputs[-1]["cls"].detach().sigmoid().max(dim=-1)               # (B, N)
+        track_ids = self.instance_bank.assign_ids(confidence.values, track_ids)
+        self.instance_bank.update(feature, anchor, confidence.values, track_ids, ego2world, timestamp,
+                                  bank["temp_confidence"])
+
+        # online mapping
+        map_feature, map_embed, map_outputs = self.mapping(b, img)
+
+        # agent-agent and agent-map interaction with the ego query
+        ego = self.ego_query(ego_status.to(dev).float(), feats[-1][:, 0])
+        agent_pos = self.detection.anchor_encoder(anchor)                                # (B, N, C)
+        agents = torch.cat([feature, ego[:, None]], dim=1)
+        pos = torch.cat([agent_pos, self.ego_query.pos.expand(b, 1, -1)], dim=1)
+        for layer in self.interaction:
+            agents = layer(agents, pos, map_feature, map_embed)
+        objects, ego = agents[:, :-1], agents[:, -1]
+
+        # history-enhanced motion prediction and planning
+        motion_q, motion_offsets, motion_scores = self.motion(
+            objects, history["m2m"] if cfg.his_mot else None, history["valid"])
+        p2p, p2p_valid = self.memory.plan_history(b, cfg.t_p2p, cfg.embed_dims, cfg.num_plan_queries, dev)
+        plan_q, plan_modes, plan_scores = self.planning(
+            ego, p2p if cfg.his_plan else None, p2p_valid, motion_q, motion_scores, agent_pos)
+        self.memory.push(motion_q, motion_scores, track_ids, plan_q)
+
+        # command-based selection among the planning modes
+        group = command[:, None] * cfg.plan_modes + torch.arange(cfg.plan_modes, device=dev)   # (B, modes)
+        best = plan_scores.gather(1, group).argmax(dim=1)
+        mode_index = group.gather(1, best[:, None]).squeeze(1)                           # (B,)
+        plan = plan_modes[torch.arange(b, device=dev), mode_index]                       # (B, T_plan, 2)
+        return {
+            "det": det_outputs,                        # per layer: anchor (B, N, 11), cls (B, N, classes)
+            "boxes": geo.decode_boxes(anchor),         # (B, N, 9) x y z l w h yaw vx vy
+            "box_scores": confidence.values,           # (B, N)
+            "box_classes": confidence.indices,         # (B, N)
+            "track_ids": track_ids,                    # (B, N), -1 = not (yet) tracked
+            "map": map_outputs,                        # per layer: points (B, Nm, P, 2), cls (B, Nm, 3)
+            "motion": motion_offsets + anchor[:, :, None, None, geo.X:geo.Y + 1],   # (B, N, M, T_mot, 2)
+            "motion_offsets": motion_offsets,          # (B, N, M, T_mot, 2) from each agent's centre
+            "motion_scores": motion_scores,            # (B, N, M) logits
+            "plan_modes": plan_modes,                  # (B, Mp, T_plan, 2), mode = command * plan_modes + j
+            "plan_scores": plan_scores,                # (B, Mp) logits
+            "plan_mode_index": mode_index,             # (B,)
+            "plan": plan,                              # (B, T_plan, 2) ego frame, 0.5 s steps
+            "command": command,                        # (B,)
+            "motion_queries": motion_q,                # (B, N, M, T_mot, C)
+            "plan_queries": plan_q,                    # (B, Mp, T_plan, C)
+        }
+
+    def num_parameters(self) -> int:
+        return sum(p.numel() for p in self.parameters())
+
+
+def validate_inputs(cfg: BridgeADConfig, images: torch.Tensor, intrinsics: torch.Tensor,
+                    cam2ego: torch.Tensor,
+                    ego2world: torch.Tensor, timestamp: torch.Tensor, ego_status: torch.Tensor,
+                    command: torch.Tensor) -> None:
+    """Raise ValueError naming the first problem with the model's inputs."""
+    tensors = {"images": images, "intrinsics": intrinsics, "cam2ego": cam2ego, "ego2world": ego2world,
+               "timestamp": timestamp, "ego_status": ego_status, "command": command}
+    for name, t in tensors.items():
+        if not isinstance(t, torch.Tensor):
+            raise ValueError(f"{name} must be a torch.Tensor, got {type(t).__name__}")
+    if images.dim() != 5:
+        raise ValueError(f"images must be (B, {cfg.num_cams}, 3, H, W), got shape {tuple(images.shape)}")
+    b = images.shape[0]
+    if images.shape[1] != cfg.num_cams:
+        raise ValueError(f"expected {cfg.num_cams} cameras, got {images.shape[1]} "
+                         f"(images {tuple(images.shape)})")
+    expected_img = (b, cfg.num_cams, 3, cfg.image_height, cfg.image_width)
+    if tuple(images.shape) != expected_img:
+        raise ValueError(f"images have shape {tuple(images.shape)}, "
+                         f"config {cfg.name!r} expects {expected_img} "
+                         "(resize them and scale K to match)")
+    shapes = {"intrinsics": (b, cfg.num_cams, 3, 3), "cam2ego": (b, cfg.num_cams, 4, 4),
+              "ego2world": (b, 4, 4),
+              "timestamp": (b,), "ego_status": (b, cfg.ego_status_dim), "command": (b,)}
+    for name, shape in shapes.items():
+        if tuple(tensors[name].shape) != shape:
+            raise ValueError(f"{name} has shape {tuple(tensors[name].shape)}, expected {shape}")
+    for name, t in tensors.items():
+        if t.is_floating_point() and not bool(torch.isfinite(t).all()):
+            raise ValueError(f"{name} contains NaN or infinite values")
+    if bool(((command < 0) | (command >= cfg.num_commands)).any()):
+        raise ValueError("command values must be 0 (right), 1 (left) or 2 (straight), "
+                         f"got {command.tolist()}")
+    if bool((intrinsics[..., 0, 0] <= 0).any() | (intrinsics[..., 1, 1] <= 0).any()):
+        raise ValueError("intrinsics have a non-positive focal length")
+    for name in ("cam2ego", "ego2world"):
+        pose = tensors[name].double()
+        det = torch.linalg.det(pose[..., :3, :3])
+        if bool(((det - 1.0).abs() > 1e-3).any()):
+            raise ValueError(f"{name} is not a rigid pose (rotation determinant "
+                             f"{det.flatten().tolist()[:6]}; "
+                             "a singular or non-invertible matrix)")
+        bottom = pose[..., 3, :] - torch.tensor([0.0, 0.0, 0.0, 1.0], dtype=pose.dtype, device=pose.device)
+        if bool((bottom.abs() > 1e-6).any()):
+            raise ValueError(f"{name} last row is not [0, 0, 0, 1]")

@@ -1,0 +1,205 @@
+"""BridgeAD configurations: `paper` (the paper's sizes) and `cpu` (lean, for this testbed).
+
+Every ablation switch of the paper (Table 4 and the supplement's ablations) is a field
+here; `apply_ablation(config, name)` maps the CLI's ablation names onto them.
+Paper sizes: C 256, 900 object queries, 100 map queries, 6 motion modes, T_mot 12,
+T_plan 6, K 3, T_m2m 6, T_p2p 3, 704x256 input, ResNet-50 (BridgeAD-S).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+from bridgead.interface import ACTOR_CLASSES, CAMERA_NAMES, MAP_CLASSES, T_MOT, T_PLAN
+
+
+@dataclass(frozen=True)
+class LossWeights:
+    """Paper supplement, "Loss function": lambda_{task_reg}, lambda_{task_cls}."""
+
+    det_reg: float = 0.25
+    det_cls: float = 2.0
+    map_reg: float = 10.0
+    map_cls: float = 1.0
+    mot_reg: float = 0.05
+    mot_cls: float = 0.1
+    plan_reg: float = 1.0
+    plan_cls: float = 0.5
+
+
+@dataclass(frozen=True)
+class BridgeADConfig:
+    name: str = "custom"
+    # --- input ---
+    num_cams: int = len(CAMERA_NAMES)
+    image_height: int = 256
+    image_width: int = 704
+    # speed, yaw rate, accel x, accel y (see geometry.ego_status_vector)
+    ego_status_dim: int = 4
+    use_ego_status: bool = True
+    # --- image encoder ---
+    backbone_block: str = "bottleneck"       # "basic" (ResNet-18/34 style) or "bottleneck" (ResNet-50 style)
+    backbone_layers: tuple[int, ...] = (3, 4, 6, 3)
+    backbone_widths: tuple[int, ...] = (64, 128, 256, 512)   # stage widths before block expansion
+    stem_width: int = 64
+    fpn_levels: tuple[int, ...] = (0, 1, 2, 3)  # backbone stages (strides 4, 8, 16, 32) fed to the FPN
+    # --- shared widths ---
+    embed_dims: int = 256                    # C
+    num_heads: int = 8
+    ffn_ratio: int = 4
+    dropout: float = 0.1
+    # --- detection / tracking ---
+    num_classes: int = len(ACTOR_CLASSES)
+    num_queries: int = 900
+    num_temp_instances: int = 600            # propagated instances per frame (Sparse4D v2/v3)
+    num_det_layers: int = 6
+    num_learned_keypoints: int = 6
+    num_groups: int = 8                      # deformable aggregation weight groups
+    # x_min, y_min, x_max, y_max (m)
+    det_range: tuple[float, float, float, float] = (-51.2, -51.2, 51.2, 51.2)
+    track_threshold: float = 0.25            # confidence from which an instance gets a track id
+    confidence_decay: float = 0.6            # Sparse4Dv3: cached confidence decays per frame
+    # --- mapping ---
+    map_classes: int = len(MAP_CLASSES)
+    num_map_queries: int = 100
+    map_points: int = 20
+    num_map_layers: int = 6
+    map_range: tuple[float, float, float, float] = (-15.0, -30.0, 15.0, 30.0)
+    # --- motion / planning ---
+    motion_modes: int = 6                    # M_mot
+    plan_modes: int = 6                      # M_plan per command
+    num_commands: int = 3
+    t_mot: int = T_MOT
+    t_plan: int = T_PLAN
+    num_interaction_layers: int = 1          # agent-agent + agent-map attention layers
+    memory_frames: int = 3                   # K
+    t_m2m: int = 6
+    t_p2p: int = 3
+    # --- ablation switches (paper Table 4) ---
+    his_mot: bool = True                     # history-enhanced motion prediction (cross-attn to Q_m2m)
+    his_plan: bool = True                    # history-enhanced planning (cross-attn to Q_p2p)
+    mot2det: bool = True                     # historical Mot2Det fusion
+    mot2plan: bool = True                    # step-level Mot2Plan interaction
+    step_self_attn: bool = True              # step-level self-attention (SLA)
+    mode_self_attn: bool = True              # mode-level self-attention (MLA)
+    # --- training ---
+    stage: int = 2                           # 1: perception losses only; 2: all losses
+    loss_weights: LossWeights = field(default_factory=LossWeights)
+
+    @property
+    def num_plan_queries(self) -> int:
+        return self.plan_modes * self.num_commands
+
+    @property
+    def block_expansion(self) -> int:
+        return 4 if self.backbone_block == "bottleneck" else 1
+
+    def validate(self) -> BridgeADConfig:
+        """Raise ValueError naming the first inconsistent field; return self."""
+        problems: list[str] = []
+        if self.backbone_block not in ("basic", "bottleneck"):
+            problems.append(f"backbone_block {self.backbone_block!r} is not 'basic' or 'bottleneck'")
+        if len(self.backbone_layers) != 4 or len(self.backbone_widths) != 4:
+            problems.append("backbone_layers and backbone_widths need 4 stages each")
+        if not self.fpn_levels or any(lv not in range(4) for lv in self.fpn_levels):
+            problems.append(f"fpn_levels {self.fpn_levels} must be a non-empty subset of 0..3")
+        if self.embed_dims % self.num_heads:
+            problems.append(f"embed_dims {self.embed_dims} is not divisible by num_heads {self.num_heads}")
+        if self.embed_dims % self.num_groups:
+            problems.append(f"embed_dims {self.embed_dims} is not divisible by num_groups {self.num_groups}")
+        if not 0 <= self.num_temp_instances < self.num_queries:
+            problems.append(f"num_temp_instances {self.num_temp_instances} must be in [0, num_queries)")
+        if self.memory_frames < 0:
+            problems.append("memory_frames (K) must be >= 0")
+        # A cached entry p frames old is read at steps i + p; the oldest (p = K) must still exist.
+        if self.t_m2m + self.memory_frames > self.t_mot:
+            problems.append(f"t_m2m + K = {self.t_m2m + self.memory_frames} exceeds t_mot {self.t_mot}")
+        if self.t_p2p + self.memory_frames > self.t_plan:
+            problems.append(f"t_p2p + K = {self.t_p2p + self.memory_frames} exceeds t_plan {self.t_plan}")
+        if self.mot2det and self.memory_frames > self.t_mot:
+            problems.append("mot2det needs K <= t_mot")
+        if self.t_plan > self.t_mot:
+            problems.append("step-level Mot2Plan needs t_plan <= t_mot")
+        if self.image_height % 32 or self.image_width % 32:
+            problems.append(f"input {self.image_width}x{self.image_height} "
+                            "must be a multiple of 32 in both sides")
+        if self.stage not in (1, 2):
+            problems.append(f"stage {self.stage} is not 1 or 2")
+        for name in ("t_m2m", "t_p2p", "motion_modes", "plan_modes", "num_queries", "num_map_queries",
+                     "map_points", "num_det_layers", "num_map_layers"):
+            if getattr(self, name) < 1:
+                problems.append(f"{name} must be >= 1")
+        if problems:
+            raise ValueError("invalid BridgeAD config: " + "; ".join(problems))
+        return self
+
+    def replace(self, **changes: object) -> BridgeADConfig:
+        return dataclasses.replace(self, **changes).validate()
+
+    def to_dict(self) -> dict:
+        """Plain dict (lists, numbers, strings), safe for torch.load(weights_only=True)."""
+        def plain(value: object) -> object:
+            if isinstance(value, tuple):
+                return [plain(v) for v in value]
+            if dataclasses.is_dataclass(value):
+                return {k: plain(v) for k, v in dataclasses.asdict(value).items()}
+            return value
+        return {f.name: plain(getattr(self, f.name)) for f in dataclasses.fields(self)}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> BridgeADConfig:
+        known = {f.name: f for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - set(known))
+        if unknown:
+            raise ValueError(f"unknown BridgeAD config fields: {unknown}")
+        values: dict[str, object] = {}
+        for key, value in data.items():
+            if key == "loss_weights":
+                value = LossWeights(**value)
+            elif isinstance(value, list):
+                value = tuple(value)
+            values[key] = value
+        return cls(**values).validate()
+
+
+PAPER = BridgeADConfig(name="paper").validate()
+
+# Lean configuration for the simulated worlds: every module kept, sized for <= 100 ms per
+# six-camera frame on 2 CPU cores and a few hours of CPU training.
+CPU = BridgeADConfig(
+    name="cpu",
+    image_height=96, image_width=256,
+    backbone_block="basic", backbone_layers=(1, 1, 1, 1), backbone_widths=(16, 32, 64, 96),
+    stem_width=16, fpn_levels=(1, 2, 3),
+    embed_dims=64, num_heads=4, ffn_ratio=2, dropout=0.0,
+    num_queries=50, num_temp_instances=25, num_det_layers=3, num_learned_keypoints=4, num_groups=4,
+    det_range=(-30.0, -30.0, 60.0, 30.0),
+    num_map_queries=30, map_points=10, num_map_layers=2, map_range=(-10.0, -20.0, 50.0, 20.0),
+).validate()
+
+CONFIGS: dict[str, BridgeADConfig] = {"cpu": CPU, "paper": PAPER}
+
+ABLATIONS: dict[str, dict[str, object]] = {
+    "no_hismot": {"his_mot": False},
+    "no_hisplan": {"his_plan": False},
+    "no_mot2det": {"mot2det": False},
+    "no_mot2plan": {"mot2plan": False},
+    "no_sla": {"step_self_attn": False},
+    "no_mla": {"mode_self_attn": False},
+}
+
+
+def get_config(name: str, **overrides: object) -> BridgeADConfig:
+    """The named configuration ("cpu" | "paper"), with field overrides validated."""
+    if name not in CONFIGS:
+        raise ValueError(f"unknown BridgeAD config {name!r}; known: {sorted(CONFIGS)}")
+    config = CONFIGS[name]
+    return config.replace(**overrides) if overrides else config
+
+
+def apply_ablation(config: BridgeADConfig, name: str) -> BridgeADConfig:
+    """The configuration with one of the paper's modules switched off (CLI ablation names)."""
+    if name not in ABLATIONS:
+        raise ValueError(f"unknown ablation {name!r}; known: {sorted(ABLATIONS)}")
+    return config.replace(**ABLATIONS[name])

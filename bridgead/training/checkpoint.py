@@ -1,0 +1,69 @@
+"""Checkpoint files: the model checkpoint the adapter loads, and the trainer's resume state.
+
+Model checkpoint (`--out CKPT`, what `bridgead.adapter` and `eval-openloop` read), a
+plain dict loadable with torch.load(weights_only=True):
+    {"format": "bridgead-checkpoint", "version": 1,
+     "config": BridgeADConfig.to_dict(), "model": state_dict,
+     "meta": {"stage", "steps", "ablations", "data", "wall_s", ...}}
+
+Trainer state (`CKPT.state.pt` next to it): model + optimiser + scheduler + sampler +
+RNG states + counters, everything a resumed run needs to continue exactly. Both are
+written to a temporary name and renamed, so an interruption never leaves a torn file.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import torch
+
+CHECKPOINT_FORMAT = "bridgead-checkpoint"
+CHECKPOINT_VERSION = 1
+
+
+def atomic_torch_save(obj: object, path: Path) -> None:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    torch.save(obj, tmp)
+    os.replace(tmp, path)
+
+
+def save_model_checkpoint(path: Path, model: torch.nn.Module, config_dict: dict, meta: dict) -> None:
+    """Write the adapter-facing checkpoint (float32 weights on the CPU)."""
+    state = {k: v.detach().to("cpu").clone() for k, v in model.state_dict().items()}
+    atomic_torch_save({"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION,
+                       "config": config_dict, "model": state, "meta": meta}, path)
+
+
+def load_model_checkpoint(path: Path) -> dict:
+    """The checkpoint dict; ValueError naming the problem for a file that is not one."""
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"checkpoint {path} does not exist")
+    try:
+        data = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:
+        raise ValueError(f"checkpoint {path} is unreadable: {type(exc).__name__}: {exc}") from None
+    if not isinstance(data, dict) or data.get("format") != CHECKPOINT_FORMAT:
+        raise ValueError(f"{path} is not a BridgeAD checkpoint (format {CHECKPOINT_FORMAT!r} missing)")
+    if data.get("version") != CHECKPOINT_VERSION:
+        raise ValueError(f"{path}: checkpoint version {data.get('version')!r}, expected {CHECKPOINT_VERSION}")
+    for key in ("config", "model"):
+        if key not in data:
+            raise ValueError(f"{path}: checkpoint lacks {key!r}")
+    return data
+
+
+def state_path(ckpt_path: Path) -> Path:
+    """Where the trainer keeps its resume state for a run writing ckpt_path."""
+    ckpt_path = Path(ckpt_path)
+    return ckpt_path.with_name(ckpt_path.name + ".state.pt")
+
+
+def stage1_path(ckpt_path: Path) -> Path:
+    """The stage-1 (perception) checkpoint a two-stage run leaves next to its output."""
+    ckpt_path = Path(ckpt_path)
+    stem = ckpt_path.name[:-3] if ckpt_path.name.endswith(".pt") else ckpt_path.name
+    return ckpt_path.with_name(stem + ".stage1.pt")

@@ -1,0 +1,63 @@
+"""Training options, validated at the boundary (the CLI builds one of these)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator
+
+
+class TrainOptions(BaseModel):
+    """Everything that defines a training run.
+
+    Stage 1 trains perception (detection, tracking, map); stage 2 trains end to end
+    (motion and planning added). With `init`, stage 1 is skipped and stage 2 starts from
+    that checkpoint (how the ablations share one stage-1 model).
+    """
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    data: Path
+    out: Path
+    config: str = "cpu"
+    ablations: tuple[str, ...] = ()
+    init: Path | None = None
+    seed: int = 0
+    batch_size: int = Field(2, ge=1, description="parallel scene streams per step")
+    stage1_steps: int = Field(3000, ge=0)
+    stage2_steps: int = Field(3000, ge=0)
+    # 4e-4 rather than the paper's 1e-4: the cpu model is ~50x smaller, trained from
+    # scratch (no nuImages pre-training) for a few thousand steps instead of 115 epochs.
+    lr: float = Field(4e-4, gt=0)
+    weight_decay: float = Field(1e-3, ge=0)
+    warmup_steps: int = Field(100, ge=0)
+    min_lr_ratio: float = Field(0.05, ge=0, le=1)
+    grad_clip: float = Field(10.0, gt=0, description="max global gradient norm")
+    checkpoint_every: int = Field(200, ge=1, description="optimiser steps between resume checkpoints")
+    max_nonfinite: int = Field(5, ge=1, description="consecutive non-finite steps before stopping")
+    device: str = "auto"
+    num_threads: int | None = Field(None, ge=1)
+    time_limit_s: float | None = Field(None, gt=0, description="save and stop after this wall time")
+    progress: bool = True
+
+    @field_validator("device")
+    @classmethod
+    def _device(cls, value: str) -> str:
+        if value not in ("auto", "cpu") and not value.startswith("cuda"):
+            raise ValueError(f"device {value!r} is not auto, cpu or cuda[:N]")
+        return value
+
+    def stages(self) -> list[int]:
+        """The stages this run trains, in order."""
+        stages = [] if self.init is not None else [1]
+        return stages + [2]
+
+    def steps_of(self, stage: int) -> int:
+        return self.stage1_steps if stage == 1 else self.stage2_steps
+
+    def fingerprint(self) -> dict:
+        """What must match for a saved state to be resumed by this run."""
+        keep = ("config", "ablations", "init", "seed", "batch_size", "stage1_steps", "stage2_steps", "lr",
+                "weight_decay", "warmup_steps", "min_lr_ratio", "grad_clip", "checkpoint_every")
+        return {k: (str(v) if isinstance(v, Path) else list(v) if isinstance(v, tuple) else v)
+                for k, v in self.model_dump().items() if k in keep}

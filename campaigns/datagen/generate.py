@@ -1,0 +1,157 @@
+"""Generate a dataset: scenes 0 .. N-1 of a seed, in parallel local processes, resumable.
+
+Each scene is one shard (bridgead.data.format): a scene whose shard is intact is not
+generated again, so rerunning the same command after an interruption only does what
+is missing; a corrupt or half-written shard is regenerated. `dataset.json` in DIR
+records the arguments; a second run with another seed or sizes into the same DIR is
+refused instead of mixing two datasets.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing as mp
+import os
+import sys
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+from bridgead.data.format import ShardError, shard_paths, verify_shard, write_scene
+
+
+@dataclass(frozen=True)
+class GenerateOptions:
+    out: Path
+    scenes: int
+    seed: int
+    workers: int = 1
+    render_size: tuple[int, int] = (704, 256)
+    store_size: tuple[int, int] = (256, 96)
+    jpeg_quality: int = 90
+    torch_threads: int = 1
+    progress: bool = True
+    max_duration_s: float | None = None        # shorter scenes (tests, smoke runs)
+
+    def manifest(self) -> dict:
+        return {"seed": self.seed, "max_duration_s": self.max_duration_s,
+                "render_size": list(self.render_size), "store_size": list(self.store_size),
+                "jpeg_quality": self.jpeg_quality, "generator": "campaigns.datagen", "format_version": 1}
+
+
+def _check_manifest(opts: GenerateOptions) -> None:
+    opts.out.mkdir(parents=True, exist_ok=True)
+    path = opts.out / "dataset.json"
+    want = opts.manifest()
+    if path.exists():
+        have = json.loads(path.read_text())
+        have_cmp = {k: have.get(k) for k in want}
+        if have_cmp != want:
+            raise ValueError(f"{opts.out} holds a dataset generated with {have_cmp}, not {want}; "
+                             "use another --out")
+    want["scenes_requested"] = max(opts.scenes, json.loads(path.read_text()).get("scenes_requested", 0)
+                                   if path.exists() else 0)
+    tmp = path.with_name(f".dataset.json.tmp-{os.getpid()}")
+    tmp.write_text(json.dumps(want, indent=1))
+    os.replace(tmp, path)
+
+
+def missing_scenes(out: Path, scenes: int) -> list[int]:
+    """Indices whose shard is absent, half-written or corrupt."""
+    todo = []
+    for i in range(scenes):
+        npz, _ = shard_paths(out, i)
+        try:
+            verify_shard(npz)
+        except ShardError:
+            todo.append(i)
+    return todo
+
+
+def _worker_init(torch_threads: int) -> None:
+    # torch (and torch._dynamo) before the first MuJoCo EGL context (DESIGN.md, pitfalls).
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    import torch
+    import torch._dynamo  # noqa: F401
+
+    torch.set_num_threads(torch_threads)
+
+
+def generate_one(index: int, opts: GenerateOptions) -> dict:
+    """Sample, drive and write scene `index`; returns its summary (frames, family, ...)."""
+    from campaigns.datagen.record import RecordOptions, record_scene
+    from campaigns.datagen.scenes import clip_to_world, sample_scene
+
+    t0 = time.perf_counter()
+    scene = clip_to_world(sample_scene(index, opts.seed))
+    if opts.max_duration_s is not None:
+        scene.duration = min(scene.duration, opts.max_duration_s)
+    rec = record_scene(scene, RecordOptions(render_size=opts.render_size, store_size=opts.store_size,
+                                            jpeg_quality=opts.jpeg_quality))
+    info = {**scene.to_json(), "collided": rec.collided, "collision_time": rec.collision_time,
+            "frames": len(rec.frames), "wall_s": time.perf_counter() - t0}
+    write_scene(opts.out, index, rec.frames, info)
+    return {"index": index, "frames": len(rec.frames), "family": scene.family, "world": scene.world,
+            "route": scene.route, "collided": rec.collided, "wall_s": info["wall_s"]}
+
+
+def _run_one(args: tuple[int, GenerateOptions]) -> dict:
+    index, opts = args
+    try:
+        return generate_one(index, opts)
+    except Exception as exc:  # one bad scene must not stop the dataset; it is retried on rerun
+        import traceback
+
+        return {"index": index, "error": f"{type(exc).__name__}: {exc}", "traceback": traceback.format_exc()}
+
+
+def generate(opts: GenerateOptions) -> dict:
+    """Generate what is missing of scenes 0 .. N-1; returns a summary."""
+    if opts.scenes < 1:
+        raise ValueError(f"--scenes must be >= 1, got {opts.scenes}")
+    if opts.workers < 1:
+        raise ValueError(f"--workers must be >= 1, got {opts.workers}")
+    _check_manifest(opts)
+    todo = missing_scenes(opts.out, opts.scenes)
+    done: list[dict] = []
+    errors: list[dict] = []
+    bar = None
+    if opts.progress:
+        from tqdm import tqdm
+        bar = tqdm(total=opts.scenes, initial=opts.scenes - len(todo), desc="datagen scenes", file=sys.stderr,
+                   dynamic_ncols=True)
+    jobs = [(i, opts) for i in todo]
+    if opts.workers == 1 or len(jobs) <= 1:
+        _worker_init(opts.torch_threads)
+        results = map(_run_one, jobs)
+        pool = None
+    else:
+        pool = mp.get_context("spawn").Pool(opts.workers, initializer=_worker_init,
+                                            initargs=(opts.torch_threads,))
+        results = pool.imap_unordered(_run_one, jobs)
+    try:
+        for r in results:
+            if "error" in r:
+                errors.append(r)
+                print(f"[datagen] scene {r['index']} failed: {r['error']}\n{r['traceback']}", file=sys.stderr)
+            else:
+                done.append(r)
+            if bar is not None:
+                bar.update(1)
+                frames = sum(d["frames"] for d in done)
+                bar.set_postfix(frames=frames, errors=len(errors), refresh=False)
+    finally:
+        if pool is not None:
+            pool.close()
+            pool.join()
+        if bar is not None:
+            bar.close()
+    complete = [p for p in range(opts.scenes) if p not in {e["index"] for e in errors}]
+    total_frames = 0
+    for i in complete:
+        npz, meta = shard_paths(opts.out, i)
+        if meta.exists():
+            total_frames += json.loads(meta.read_text())["frames"]
+    return {"out": str(opts.out), "scenes": opts.scenes, "generated_now": len(done), "errors": len(errors),
+            "skipped_existing": opts.scenes - len(todo), "frames": total_frames,
+            "options": {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(opts).items()}}

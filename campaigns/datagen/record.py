@@ -1,0 +1,176 @@
+"""Drive one generated scene with the `expert` in closed loop and record its key frames.
+
+The loop is the campaign runner's (campaigns/runner.py): physics at 500 Hz, the tracker
+at its rate, the planner every 0.5 s, each plan turned into a timed world-frame
+reference (current position, then the waypoints at t + 0.5 ... 3.0 s). At every plan
+time up to the scene's duration a key frame is kept: the six images (rendered at the
+rig's render size, resized to the stored size with K scaled to match, JPEG-encoded),
+calibration, ego2world, ego state, command and ground truth. The simulation then runs
+3 s further without rendering so that every kept frame has its ego future; agents'
+futures come from their scripted motion (world.actor_future). The scene ends early at a
+collision: frames after it are not kept and ego futures past it are marked invalid.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from bridgead.data.format import KeyFrame, encode_jpeg
+from bridgead.interface import ACTOR_CLASSES, CAMERA_NAMES, MAP_CLASSES, PLAN_DT, T_MOT, T_PLAN, Plan
+from campaigns.datagen.scenes import SceneSpec
+
+EGO_LENGTH, EGO_WIDTH, EGO_REAR_OVERHANG = 4.5, 1.85, 0.85   # m (worlds.vehicle.VehicleParams)
+KEEP_RANGE_M = 80.0            # actors farther than this (either axis, ego frame) are not stored
+
+
+@dataclass(frozen=True)
+class RecordOptions:
+    render_size: tuple[int, int] = (704, 256)     # the rig's size in the campaigns (W, H)
+    store_size: tuple[int, int] = (256, 96)       # stored size (the `cpu` model's input)
+    jpeg_quality: int = 90
+    controller: str = "mpc"
+
+
+@dataclass
+class RecordedScene:
+    frames: list[KeyFrame]
+    collided: bool
+    collision_time: float | None
+    sim_time: float
+
+
+def _resize(images: dict[str, np.ndarray], calib: dict, size: tuple[int, int]
+            ) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray]:
+    """Images resized to size (W, H) as the BridgeAD adapter resizes them (so stored and
+    closed-loop inputs match), intrinsics (6, 3, 3) scaled, cam2ego (6, 4, 4)."""
+    from bridgead.data.batching import resize_for_model
+
+    out, ks, c2e = {}, [], []
+    for cam in CAMERA_NAMES:
+        K, cam2ego = calib[cam]
+        img, k = resize_for_model(images[cam], K, size)
+        out[cam] = np.clip(np.rint(img.transpose(1, 2, 0) * 255.0), 0, 255).astype(np.uint8)
+        ks.append(k)
+        c2e.append(np.asarray(cam2ego, np.float64))
+    return out, np.stack(ks), np.stack(c2e)
+
+
+def _to_ego(ego2world: np.ndarray, xy: np.ndarray) -> np.ndarray:
+    return (np.asarray(xy, np.float64) - ego2world[:2, 3]) @ ego2world[:2, :2]
+
+
+def _plan_to_reference(plan: Plan, ego2world: np.ndarray, t: float):
+    from controllers.interface import Reference
+
+    xy = np.asarray(plan.trajectory, np.float64) @ ego2world[:2, :2].T + ego2world[:2, 3]
+    times = t + PLAN_DT * np.arange(1, T_PLAN + 1)
+    return Reference(t=np.concatenate([[t], times]), xy=np.concatenate([ego2world[:2, 3][None], xy]))
+
+
+def _ground_truth_arrays(world, obs, t: float) -> dict:
+    """Boxes (N, 9), classes, ids, futures (N, T_MOT, 2) + validity, map, all in the ego frame now."""
+    gt = world.ground_truth()
+    e2w = obs.ego2world
+    keep = [i for i in range(len(gt.ids))
+            if abs(gt.boxes[i, 0]) <= KEEP_RANGE_M and abs(gt.boxes[i, 1]) <= KEEP_RANGE_M]
+    n = len(keep)
+    boxes = np.zeros((n, 9), np.float32)
+    fut = np.zeros((n, T_MOT, 2), np.float32)
+    valid = np.zeros((n, T_MOT), bool)
+    times = t + PLAN_DT * np.arange(1, T_MOT + 1)
+    inside = world.layout.inside
+    for r, i in enumerate(keep):
+        boxes[r, :7] = gt.boxes[i]
+        boxes[r, 7:9] = gt.velocities[i]
+        xy_world = world.actor_future(int(gt.ids[i]), times)
+        fut[r] = _to_ego(e2w, xy_world)
+        valid[r] = [bool(np.all(np.isfinite(p)) and inside(p)) for p in xy_world]
+    lines = [np.asarray(p, np.float32) for p in gt.map_polylines]
+    return {
+        "gt_boxes": boxes,
+        "gt_classes": np.array([ACTOR_CLASSES.index(gt.classes[i]) for i in keep], np.int64),
+        "gt_ids": np.array([int(gt.ids[i]) for i in keep], np.int64),
+        "gt_future": fut, "gt_future_valid": valid,
+        "map_polylines": lines,
+        "map_classes": np.array([MAP_CLASSES.index(c) for c in gt.map_classes], np.int64),
+    }
+
+
+def record_scene(scene: SceneSpec, options: RecordOptions = RecordOptions()) -> RecordedScene:
+    """Run the scene with the expert and return its key frames (images JPEG-encoded)."""
+    from campaigns.observation import build_observation
+    from campaigns.planners import build_planner
+    from controllers import build_tracker
+    from controllers.interface import Actuation
+    from worlds import build_world
+
+    actors = [a.to_spec(actor_id=i + 1) for i, a in enumerate(scene.actors)]
+    world = build_world(scene.world, route=scene.route, actors=actors, ego_speed=scene.ego_speed,
+                        render_size=options.render_size)
+    try:
+        planner = build_planner("expert")
+        tracker = build_tracker(options.controller)
+        state = world.reset()
+        tracker.reset(state)
+        planner.reset()
+        dt = float(world.dt)
+        ctrl_every = max(1, int(round(tracker.dt / dt)))
+        plan_every = int(round(PLAN_DT / dt))
+        n_keep = int(math.floor(scene.duration / PLAN_DT + 1e-9)) + 1       # frames at t = 0 ... duration
+        n_steps = int(round((scene.duration + T_PLAN * PLAN_DT) / dt))
+        frames: list[KeyFrame] = []
+        poses: list[np.ndarray] = []            # ego2world at every plan time (kept or not)
+        reference, actuation = None, Actuation(0.0, 0.0)
+        collision_time = None
+        for step in range(n_steps + 1):
+            if step % ctrl_every == 0:
+                t = float(world.time)
+                if step % plan_every == 0:
+                    k = len(poses)
+                    render = k < n_keep
+                    obs = build_observation(world, world.route, privileged=True, with_images=render)
+                    poses.append(np.asarray(obs.ego2world, np.float64))
+                    if render:
+                        frames.append(_key_frame(world, obs, t, options))
+                    if step == n_steps:
+                        break
+                    plan = planner.plan(obs)
+                    plan.validate()
+                    reference = _plan_to_reference(plan, obs.ego2world, t)
+                actuation = tracker.step(state, reference)
+            state = world.step(actuation)
+            if world.collision is not None:
+                collision_time = float(world.collision.time)
+                break
+        _fill_ego_futures(frames, poses)
+        return RecordedScene(frames=frames, collided=collision_time is not None,
+                             collision_time=collision_time, sim_time=float(world.time))
+    finally:
+        world.close()
+
+
+def _key_frame(world, obs, t: float, options: RecordOptions) -> KeyFrame:
+    images, ks, c2e = _resize(obs.images, obs.calibration, options.store_size)
+    es = obs.ego_state
+    gt = _ground_truth_arrays(world, obs, t)
+    return KeyFrame(
+        timestamp=t, intrinsics=ks, cam2ego=c2e, ego2world=np.asarray(obs.ego2world),
+        speed=float(es.speed), yaw_rate=float(es.yaw_rate), velocity=np.asarray(es.velocity)[:2],
+        acceleration=np.asarray(es.acceleration)[:2], canbus=np.asarray(es.canbus),
+        command=obs.command.neuroncap_index, ego_future=np.zeros((T_PLAN, 2), np.float32),
+        ego_future_valid=np.zeros(T_PLAN, bool),
+        ego_size=(EGO_LENGTH, EGO_WIDTH), ego_box_offset=EGO_LENGTH / 2 - EGO_REAR_OVERHANG,
+        jpeg={cam: encode_jpeg(images[cam], options.jpeg_quality) for cam in CAMERA_NAMES}, **gt)
+
+
+def _fill_ego_futures(frames: list[KeyFrame], poses: list[np.ndarray]) -> None:
+    """Ego positions at the next T_PLAN plan times, in each frame's ego frame; missing
+    ones (the run ended at a collision) are invalid."""
+    for k, frame in enumerate(frames):
+        for j in range(1, T_PLAN + 1):
+            if k + j < len(poses):
+                frame.ego_future[j - 1] = _to_ego(poses[k], poses[k + j][:2, 3])
+                frame.ego_future_valid[j - 1] = True

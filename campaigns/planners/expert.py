@@ -1,0 +1,265 @@
+"""The privileged expert: a careful driver that stays in lane, follows the route's command,
+cruises at the run's initial speed, and brakes or swerves around threats.
+
+Inputs are Observation.route, ego2world, ego speed and GroundTruth (boxes, velocities,
+predicted_xy: each actor's motion as a careful driver would estimate it, filled by the
+runner). Each call:
+1. expresses ego and actors in route coordinates (s, l);
+2. builds candidate lateral paths: stay on the current lane target, or move to a
+   neighbouring lane (l = -3.5, +3.5) with a quintic lateral profile l(s) over a
+   comfortable or an evasive length; paths that leave the road (road boundaries of the
+   ground-truth map) are dropped;
+3. for each path, picks the gentlest longitudinal profile (track the cruise speed, else
+   constant decelerations up to the braking limit) whose footprint keeps clear of every
+   actor's predicted footprint over the horizon (an s-t occupancy check);
+4. chooses the cheapest path (braking hard, stopping, leaving the own lane, evasive
+   length and switching target cost), with hysteresis so that it commits to a manoeuvre;
+5. samples the chosen (s(t), l(s)) at t + 0.5 ... 3.0 s and returns it in the ego frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from bridgead.interface import PLAN_DT, T_MOT, Observation, Plan
+from campaigns.planners.common import PLAN_TIMES, ego_pose, ego_to_world, world_to_ego
+from campaigns.planners.route_frame import RouteFrame
+
+
+@dataclass(frozen=True)
+class ExpertConfig:
+    lane_offsets: tuple[float, ...] = (0.0, -3.5, 3.5)   # m, lanes next to the reference lane
+    ego_length: float = 4.5          # m (worlds.vehicle.VehicleParams)
+    ego_width: float = 1.85          # m
+    rear_overhang: float = 0.85      # m, rear axle to rear bumper
+    lat_margin: float = 0.5          # m, kept beside actors
+    lon_margin: float = 1.0          # m, kept before/after actors when passing them
+    follow_margin: float = 2.0       # m, kept behind an actor in the ego's path
+    headway_s: float = 0.6           # s, extra following margin per m/s of closing speed
+    max_lat_accel: float = 3.0       # m/s^2, sets the speed through bends and turns
+    curve_decel: float = 1.5         # m/s^2, slowing down ahead of a bend
+    horizon_s: float = 6.0           # s, the predicted motion's length (T_MOT * 0.5)
+    dt: float = 0.1                  # s, profile integration step
+    max_accel: float = 1.5           # m/s^2, back to cruise
+    cruise_gain: float = 0.6         # 1/s, speed tracking
+    decels: tuple[float, ...] = (0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0)  # m/s^2
+    comfort_change_s: float = 3.2    # s, a lane change at cruise
+    evasive_change_s: float = 2.1    # s, an evasive swerve (about 5 m/s^2 peak lateral at 3.5 m)
+    min_change_m: float = 14.0       # m, shortest lateral manoeuvre
+    boundary_clearance: float = 0.35  # m, between ego side and a road boundary
+    # Costs (units: m/s^2 of braking).
+    stop_cost: float = 3.0           # coming to a standstill behind something
+    off_lane_cost: float = 0.6       # per lane width away from the reference lane, per plan
+    oncoming_lane_cost: float = 0.8  # extra for a lane with l > 1.75 (the oncoming side)
+    evasive_cost: float = 1.0
+    switch_cost: float = 0.4         # changing the committed target
+    collision_cost: float = 100.0
+
+
+def _quintic(s: np.ndarray, s0: float, l0: float, dl0: float, lt: float, length: float) -> np.ndarray:
+    """Lateral offset l(s): from (l0, slope dl0, no curvature) at s0 to (lt, 0, 0) at s0 + length."""
+    u = np.clip((s - s0) / length, 0.0, 1.0)
+    # Hermite quintic basis in u with derivatives scaled by length.
+    h0 = 1 - 10 * u**3 + 15 * u**4 - 6 * u**5
+    h1 = u - 6 * u**3 + 8 * u**4 - 3 * u**5
+    h5 = 10 * u**3 - 15 * u**4 + 6 * u**5
+    out = l0 * h0 + dl0 * length * h1 + lt * h5
+    return np.where(s < s0, l0 + dl0 * (s - s0), out)
+
+
+class ExpertPlanner:
+    name = "expert"
+    privileged = True
+    needs_images = False
+
+    def __init__(self, config: ExpertConfig | None = None):
+        self.cfg = config or ExpertConfig()
+        self.reset()
+
+    def reset(self) -> None:
+        self._cruise: float | None = None
+        self._target_l = 0.0
+        self.last_choice: dict | None = None   # for logging and tests
+
+    # ------------------------------------------------------------------ scene
+    def _actor_tracks(self, obs: Observation, frame: RouteFrame) -> dict[str, np.ndarray] | None:
+        """Route-frame tracks of every actor over the horizon: s, l (N, K), half extents
+        along/across the route (N, K), speed along the route (N, K); K = T_MOT + 1 times."""
+        gt = obs.ground_truth
+        if gt is None or len(gt.ids) == 0:
+            return None
+        boxes = np.asarray(gt.boxes, dtype=float)                         # (N, 7)
+        now = boxes[:, None, :2]                                           # (N, 1, 2) ego frame
+        if gt.predicted_xy is not None:
+            fut = np.asarray(gt.predicted_xy, dtype=float)                 # (N, T_MOT, 2)
+        else:  # constant velocity from the ground-truth velocities
+            steps = PLAN_DT * np.arange(1, T_MOT + 1)
+            fut = now + np.asarray(gt.velocities, dtype=float)[:, None, :] * steps[None, :, None]
+        xy_ego = np.concatenate([now, fut], axis=1)                        # (N, K, 2)
+        xy = ego_to_world(obs.ego2world, xy_ego)
+        s, l = frame.project(xy)                                           # (N, K)
+        _, ego_yaw = ego_pose(obs)
+        yaw_w = boxes[:, 6] + ego_yaw                                      # (N,)
+        dpsi = yaw_w[:, None] - frame.heading(s)                           # (N, K)
+        half_l, half_w = boxes[:, 3:4] / 2, boxes[:, 4:5] / 2
+        along = np.abs(half_l * np.cos(dpsi)) + np.abs(half_w * np.sin(dpsi))
+        across = np.abs(half_l * np.sin(dpsi)) + np.abs(half_w * np.cos(dpsi))
+        v_along = np.gradient(s, PLAN_DT, axis=1)
+        return {"s": s, "l": l, "along": along, "across": across, "v_along": v_along}
+
+    def _boundaries(self, obs: Observation) -> np.ndarray | None:
+        """Road-boundary segments (M, 2, 2) in the world frame."""
+        gt = obs.ground_truth
+        if gt is None:
+            return None
+        segs = []
+        for poly, cls in zip(gt.map_polylines, gt.map_classes, strict=False):
+            if cls == "road_boundary" and len(poly) >= 2:
+                w = ego_to_world(obs.ego2world, np.asarray(poly, dtype=float)[:, :2])
+                segs.append(np.stack([w[:-1], w[1:]], axis=1))
+        return np.concatenate(segs, axis=0) if segs else None
+
+    @staticmethod
+    def _distance_to_segments(p: np.ndarray, segs: np.ndarray) -> np.ndarray:
+        """Distance (P,) from points (P, 2) to the nearest of segments (M, 2, 2)."""
+        a, b = segs[None, :, 0], segs[None, :, 1]
+        ab = b - a
+        t = np.clip(np.sum((p[:, None] - a) * ab, axis=-1) / np.maximum(np.sum(ab * ab, axis=-1), 1e-9), 0, 1)
+        d = np.linalg.norm(p[:, None] - (a + t[..., None] * ab), axis=-1)
+        return d.min(axis=1)
+
+    # ------------------------------------------------------------------ profiles
+    def _speed_limit(self, frame: RouteFrame, s0: float, cruise: float) -> tuple[np.ndarray, np.ndarray]:
+        """Allowed speed (K,) at route stations ahead of s0 (K,): the cruise speed, lowered
+        where the route bends (v^2 |curvature| <= max_lat_accel) and ahead of such bends
+        (reachable with curve_decel)."""
+        c = self.cfg
+        heading = np.unwrap(frame.heading(frame.s[:-1] + 1e-6))                # per segment
+        mid = 0.5 * (frame.s[:-1] + frame.s[1:])
+        if len(mid) < 3:
+            return np.array([s0, s0 + 1.0]), np.array([cruise, cruise])
+        kappa = np.abs(np.gradient(heading, mid))
+        kappa = np.convolve(kappa, np.ones(3) / 3, mode="same")
+        v_curve = np.minimum(cruise, np.sqrt(c.max_lat_accel / np.maximum(kappa, 1e-6)))
+        # Backward pass: v(s) <= sqrt(v(s')^2 + 2 b (s' - s)) for every s' ahead.
+        v = v_curve.copy()
+        for i in range(len(v) - 2, -1, -1):
+            v[i] = min(v[i], np.sqrt(v[i + 1] ** 2 + 2 * c.curve_decel * (mid[i + 1] - mid[i])))
+        return mid, v
+
+    def _profiles(self, v0: float, cruise: float, limit: tuple[np.ndarray, np.ndarray] | None = None,
+                  s0: float = 0.0) -> np.ndarray:
+        """Candidate s(t) (O, T+1) from s = 0: option 0 tracks the cruise speed (under the
+        route's speed limit), then constant decelerations."""
+        c = self.cfg
+        n = int(round(c.horizon_s / c.dt))
+        out = np.zeros((1 + len(c.decels), n + 1))
+        v = np.full(1 + len(c.decels), v0)
+        s = np.zeros_like(v)
+        dec = np.array((0.0, *c.decels))
+        for k in range(n):
+            target = cruise if limit is None else np.minimum(cruise, np.interp(s0 + s, *limit))
+            a = np.where(dec == 0.0, np.clip(c.cruise_gain * (target - v), -c.decels[4], c.max_accel), -dec)
+            v_new = np.maximum(v + a * c.dt, 0.0)
+            s = s + 0.5 * (v + v_new) * c.dt
+            v = v_new
+            out[:, k + 1] = s
+        return out
+
+    def _first_conflict(self, s_prof: np.ndarray, lpath, s0: float, tracks: dict[str, np.ndarray] | None
+                        ) -> np.ndarray:
+        """Per profile (O,), the first time index of a footprint overlap, or -1."""
+        o, t1 = s_prof.shape
+        if tracks is None:
+            return np.full(o, -1)
+        c = self.cfg
+        times = np.arange(t1) * c.dt
+        k = np.arange(tracks["s"].shape[1]) * PLAN_DT
+        # (N, T) per key
+        interp = {key: np.stack([np.interp(times, k, row) for row in tracks[key]]) for key in tracks}
+        s_ego = s0 + s_prof                                                   # (O, T) rear axle
+        front, rear = c.ego_length - c.rear_overhang, c.rear_overhang
+        centre = s_ego + (front - rear) / 2                                   # (O, T)
+        v_ego = np.gradient(s_prof, c.dt, axis=1)                             # (O, T)
+        sa, la = interp["s"][None], interp["l"][None]                         # (1, N, T)
+        closing = np.maximum(v_ego[:, None, :] - interp["v_along"][None], 0.0)
+        ahead = sa >= centre[:, None, :]
+        gap_lon = np.abs(sa - centre[:, None, :]) - c.ego_length / 2 - interp["along"][None]
+        s_near = np.clip(sa, (s_ego - rear)[:, None, :], (s_ego + front)[:, None, :])
+        gap_lat = np.abs(la - lpath(s_near)) - c.ego_width / 2 - interp["across"][None]
+        # Passing: keep a lateral margin while beside or close. Following: an actor in the
+        # ego's path ahead needs a distance that grows with the closing speed.
+        passing = (gap_lon < c.lon_margin) & (gap_lat < c.lat_margin)
+        following = ahead & (gap_lat < 0.2) & (gap_lon < c.follow_margin + c.headway_s * closing)
+        overlap = passing | following
+        hit = overlap.any(axis=1)                                             # (O, T)
+        first = np.where(hit.any(axis=1), hit.argmax(axis=1), -1)
+        return first
+
+    # ------------------------------------------------------------------ plan
+    def plan(self, observation: Observation) -> Plan:
+        c = self.cfg
+        v0 = float(observation.ego_state.speed)
+        if self._cruise is None:
+            self._cruise = max(v0, 0.0)
+        cruise = self._cruise
+        frame = RouteFrame(observation.route)
+        pos, yaw = ego_pose(observation)
+        s0, l0 = (float(x) for x in frame.project(pos))
+        dl0 = float(np.clip(np.tan(np.arctan2(np.sin(yaw - frame.heading(s0)),
+                                              np.cos(yaw - frame.heading(s0)))), -0.3, 0.3))
+        tracks = self._actor_tracks(observation, frame)
+        bounds = self._boundaries(observation)
+        s_prof = self._profiles(v0, cruise, self._speed_limit(frame, s0, cruise), s0)   # (O, T+1)
+        v_ref = max(v0, cruise, 3.0)
+
+        candidates = []
+        targets = [self._target_l] + [o for o in c.lane_offsets if abs(o - self._target_l) > 0.1]
+        for lt in targets:
+            lengths = [(max(c.min_change_m, v_ref * c.comfort_change_s), False)]
+            if abs(lt - l0) > 0.5:
+                lengths.append((max(c.min_change_m, v_ref * c.evasive_change_s), True))
+            for length, evasive in lengths:
+                def lpath(s, lt=lt, length=length):
+                    return _quintic(s, s0, l0, dl0, lt, length)
+                if bounds is not None:
+                    ss = s0 + np.linspace(0.0, max(s_prof[0, -1], length) + c.ego_length, 40)
+                    pts = frame.position(ss, lpath(ss))
+                    clearance = np.min(self._distance_to_segments(pts, bounds))
+                    if clearance < c.ego_width / 2 + c.boundary_clearance:
+                        continue
+                first = self._first_conflict(s_prof, lpath, s0, tracks)
+                free = np.flatnonzero(first < 0)
+                if free.size:
+                    opt = int(free[0])
+                    cost = 0.0 if opt == 0 else float(c.decels[opt - 1])
+                    v_end = np.diff(s_prof[opt, -2:])[0] / c.dt
+                    if opt and v_end < 0.5:
+                        cost += c.stop_cost
+                else:   # nothing is clear: brake as hard as possible on the latest-conflict path
+                    opt = len(c.decels)
+                    cost = c.collision_cost - first.max() * c.dt
+                cost += c.off_lane_cost * abs(lt) / 3.5
+                if lt > 1.75:
+                    cost += c.oncoming_lane_cost
+                if evasive:
+                    cost += c.evasive_cost
+                if abs(lt - self._target_l) > 0.1:
+                    cost += c.switch_cost
+                candidates.append((cost, lt, length, opt, lpath))
+        if not candidates:   # every path leaves the road (should not happen): stay and brake
+            keep_len = max(c.min_change_m, v_ref * c.comfort_change_s)
+
+            def lpath(s):
+                return _quintic(s, s0, l0, dl0, self._target_l, keep_len)
+            candidates.append((c.collision_cost, self._target_l, 0.0, len(c.decels), lpath))
+        cost, lt, length, opt, lpath = min(candidates, key=lambda x: x[0])
+        self._target_l = lt
+        self.last_choice = {"target_l": lt, "length": length, "option": opt, "cost": cost}
+
+        times = np.arange(s_prof.shape[1]) * c.dt
+        s_wp = s0 + np.interp(PLAN_TIMES, times, s_prof[opt])                # (T_PLAN,)
+        world = frame.position(s_wp, lpath(s_wp))
+        return Plan(trajectory=world_to_ego(observation.ego2world, world))

@@ -1,0 +1,410 @@
+"""One closed-loop run (DESIGN.md, "Observation -> plan -> control", "Scoring").
+
+`execute_run(campaign, job, options)` draws the run's jitter, drives the `no_action`
+reference through the campaign's tracker on the physical car (redrawing threat draws
+whose reference run does not collide), drives the campaign's planner on the same draw,
+and returns one `runs` row. Run errors (planner exception, NaN plan, physics divergence,
+wall-clock timeout, no colliding reference draw) become an `error` row, never an
+exception.
+
+The simulation loop owns time: physics at the world's step (500 Hz), the tracker every
+tracker.dt (20 Hz), the planner every 0.5 s (2 Hz). Each Plan becomes a timed world-frame
+Reference: the current rear-axle position at the planning time, then the waypoints at
+t + 0.5 ... 3.0 s.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import traceback
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from bridgead.interface import PLAN_DT, Plan
+from campaigns.footprints import rectangle, rectangle_distance
+from campaigns.hooks import RunHooks
+from campaigns.jobs import RunJob, draw_rng
+from campaigns.metrics import nns as nns_score
+from campaigns.observation import build_observation
+from campaigns.planners import build_planner, needs_images
+from campaigns.planners.common import PLAN_TIMES, ego_to_world
+from campaigns.schema import THREAT_TYPES, Campaign, ScenarioSpec
+from controllers.interface import Actuation, Reference
+
+TRAJECTORY_HZ = 10.0   # stored trajectories (plots)
+EGO_LENGTH, EGO_WIDTH, EGO_REAR_OVERHANG = 4.5, 1.85, 0.85   # m, for the footprint metrics
+
+
+class RunTimeout(RuntimeError):
+    """A run exceeded its wall-clock budget."""
+
+
+class ReferenceMissError(RuntimeError):
+    """No jitter draw made the no_action reference collide."""
+
+
+@dataclass
+class RunOptions:
+    """How runs execute (not what they are: that is the campaign)."""
+
+    hooks_factory: Callable[[RunJob], RunHooks] | None = None
+    timeout_s: float | None = None          # per-run wall clock; None: the campaign's run_timeout_s
+    keep_trajectory: bool = True            # return "_trajectory" with the row (for plots)
+    torch_threads: int = 1
+
+
+@dataclass
+class Draw:
+    """One jitter draw: per-actor offsets in (s, l, yaw, time)."""
+
+    attempt: int
+    offsets: list[dict[str, float]] = field(default_factory=list)
+
+
+def draw_jitter(scenario: ScenarioSpec, seed: int, attempt: int) -> Draw:
+    """Uniform +-amplitude per actor and field; four numbers per actor are drawn even
+    for zero amplitudes so that streams do not shift between scenarios' variants."""
+    rng = draw_rng(seed, attempt)
+    offsets = []
+    for actor in scenario.actors:
+        u = rng.uniform(-1.0, 1.0, size=4)
+        j = actor.jitter
+        offsets.append({"s_m": float(u[0] * j.s_m), "l_m": float(u[1] * j.l_m),
+                        "yaw_deg": float(u[2] * j.yaw_deg), "time_s": float(u[3] * j.time_s)})
+    return Draw(attempt, offsets)
+
+
+def actor_specs(scenario: ScenarioSpec, draw: Draw) -> list[Any]:
+    """worlds.ActorSpec of every actor with the draw's offsets applied."""
+    from worlds import ActorSpec
+    specs = []
+    for i, (actor, off) in enumerate(zip(scenario.actors, draw.offsets, strict=True)):
+        wps = shift_waypoints(actor.waypoints, off["s_m"], off["l_m"], off["time_s"])
+        yaw = math.radians(actor.yaw_deg + off["yaw_deg"])
+        specs.append(ActorSpec(kind=actor.kind, waypoints=wps, yaw=yaw, target=actor.target, actor_id=i + 1))
+    return specs
+
+
+def shift_waypoints(waypoints, ds: float, dl: float, dt: float) -> list[tuple[float, float, float]]:
+    """Waypoints moved by (ds, dl) m and delayed by dt s. When the delay is negative and
+    puts waypoints before t = 0, the script starts at t = 0 where it would be then."""
+    t = np.array([w[0] for w in waypoints], dtype=float) + dt
+    s = np.array([w[1] for w in waypoints], dtype=float) + ds
+    l = np.array([w[2] for w in waypoints], dtype=float) + dl
+    if len(t) == 1 or t[0] >= 0.0:
+        return [(float(max(a, 0.0)), float(b), float(c)) for a, b, c in zip(t, s, l, strict=True)]
+    out = [(0.0, float(np.interp(0.0, t, s)), float(np.interp(0.0, t, l)))]
+    out += [(float(a), float(b), float(c)) for a, b, c in zip(t, s, l, strict=True) if a > 0.0]
+    return out
+
+
+# ---------------------------------------------------------------------- one simulation
+
+@dataclass
+class SimResult:
+    collided: bool = False
+    collision: Any = None
+    sim_time: float = 0.0
+    times: np.ndarray | None = None          # (K,) control-rate sample times
+    s_route: np.ndarray | None = None        # (K,) ego station along its route
+    ego_xy: list = field(default_factory=list)      # 10 Hz (x, y, yaw)
+    target_xy: list = field(default_factory=list)   # 10 Hz (x, y, yaw) or empty
+    offroad_steps: int = 0
+    control_dt: float = 0.05
+    min_target_distance: float | None = None
+    max_abs_jerk: float = 0.0
+    max_lat_accel: float = 0.0
+    max_lateral_offset: float = 0.0
+    tracker_fallbacks: int = 0
+    planner_ms: list = field(default_factory=list)
+    controller_ms: list = field(default_factory=list)
+    render_ms: list = field(default_factory=list)
+    wall_s: float = 0.0
+
+
+def _plan_to_reference(plan: Plan, ego2world: np.ndarray, t: float) -> Reference:
+    xy = ego_to_world(ego2world, np.asarray(plan.trajectory, dtype=float))      # (T_PLAN, 2)
+    start = ego2world[:2, 3][None]
+    return Reference(t=np.concatenate([[t], t + PLAN_TIMES]), xy=np.concatenate([start, xy], axis=0))
+
+
+def _build_safety(spec: dict[str, Any]):
+    if spec.get("name", "none") == "none":
+        return None
+    try:
+        from campaigns.safety import build_safety
+    except ImportError as exc:
+        raise RuntimeError(f"safety layer {spec['name']!r} needs campaigns.safety, which is missing "
+                           f"({exc})") from None
+    return build_safety(spec)
+
+
+def simulate(campaign: Campaign, scenario: ScenarioSpec, draw: Draw, planner, deadline: float,
+             hooks: RunHooks | None = None, safety=None, job: RunJob | None = None) -> SimResult:
+    """Drive one run; raises on run errors (the caller turns them into error rows)."""
+    from controllers import build_tracker
+    from worlds import PhysicsDivergence, build_world
+
+    wall0 = time.perf_counter()
+    world = build_world(scenario.world, route=scenario.ego.route, actors=actor_specs(scenario, draw),
+                        ego_speed=scenario.ego.speed_mps,
+                        render_size=(campaign.render.width, campaign.render.height))
+    try:
+        tracker = build_tracker(campaign.controller.name, campaign.controller.config)
+        state = world.reset()
+        tracker.reset(state)
+        planner.reset()
+        if hooks is not None:
+            hooks.on_start(world, scenario, job)
+        route = world.route
+        privileged = bool(getattr(planner, "privileged", False))
+        images = needs_images(planner)
+        dt = float(world.dt)
+        ctrl_every = max(1, int(round(tracker.dt / dt)))
+        plan_every = max(ctrl_every, int(round(PLAN_DT / dt)))
+        if plan_every % ctrl_every:
+            raise ValueError(f"planner period {PLAN_DT} s is not a multiple of the tracker period "
+                             f"{tracker.dt} s")
+        n_steps = int(round(campaign.duration_of(scenario) / dt))
+        traj_every = max(1, int(round(1.0 / (TRAJECTORY_HZ * dt))))
+        target_id = next((i + 1 for i, a in enumerate(scenario.actors) if a.target), None)
+
+        res = SimResult(control_dt=ctrl_every * dt)
+        times, stations, vels = [], [], []
+        reference = None
+        actuation = Actuation(0.0, 0.0)
+        for step in range(n_steps):
+            if step % ctrl_every == 0:
+                t = float(world.time)
+                if time.perf_counter() > deadline:
+                    raise RunTimeout(f"run exceeded its wall-clock budget at t = {t:.2f} s")
+                if step % plan_every == 0:
+                    r0 = time.perf_counter()
+                    obs = build_observation(world, route, privileged, images)
+                    r1 = time.perf_counter()
+                    plan = planner.plan(obs)
+                    r2 = time.perf_counter()
+                    if not isinstance(plan, Plan):
+                        raise TypeError(f"planner {planner.name!r} returned {type(plan).__name__}, "
+                                        "not a Plan")
+                    plan.validate()
+                    if safety is not None:
+                        plan = safety.filter_plan(plan, obs)
+                        plan.validate()
+                    res.render_ms.append((r1 - r0) * 1e3)
+                    res.planner_ms.append((r2 - r1) * 1e3)
+                    reference = _plan_to_reference(plan, obs.ego2world, t)
+                    obstacles = safety.obstacles(plan, obs) if safety is not None else None
+                    if hooks is not None:
+                        hooks.on_plan(t, obs, plan)
+                c0 = time.perf_counter()
+                actuation = tracker.step(state, reference, obstacles)
+                res.controller_ms.append((time.perf_counter() - c0) * 1e3)
+                info = tracker.last_info
+                if not str(getattr(info, "status", "ok")).startswith("ok"):
+                    res.tracker_fallbacks += 1
+                if hooks is not None:
+                    hooks.on_control(t, state, actuation, reference, info)
+                # Metrics at the control rate.
+                s_route, l_route = route.local_coordinates(np.array([state.x, state.y]))
+                times.append(t)
+                stations.append(float(s_route))
+                vels.append(state.velocity_world)
+                res.max_lateral_offset = max(res.max_lateral_offset, abs(float(l_route)))
+                res.max_lat_accel = max(res.max_lat_accel, abs(state.vx * state.yaw_rate))
+                if world.is_offroad():
+                    res.offroad_steps += 1
+                if target_id is not None:
+                    res.min_target_distance = _target_gap(world, state, target_id, res.min_target_distance)
+            if step % traj_every == 0:
+                _sample_trajectory(world, state, target_id, res)
+            state = world.step(actuation)
+            if not state.is_finite():
+                raise PhysicsDivergence(f"ego state is not finite at t = {world.time:.3f} s")
+            if world.collision is not None:
+                res.collided = True
+                res.collision = world.collision
+                break
+        res.sim_time = float(world.time)
+        # Final sample, so that distance and trajectories reach the end of the run.
+        s_route, _ = route.local_coordinates(np.array([state.x, state.y]))
+        times.append(res.sim_time)
+        stations.append(float(s_route))
+        vels.append(state.velocity_world)
+        _sample_trajectory(world, state, target_id, res)
+        if target_id is not None:
+            res.min_target_distance = _target_gap(world, state, target_id, res.min_target_distance)
+        res.times, res.s_route = np.array(times), np.array(stations)
+        # Jerk from the control-rate samples only: the final sample carries the contact impulse.
+        res.max_abs_jerk = _max_jerk(np.array(times[:-1]), np.array(vels[:-1]))
+        res.wall_s = time.perf_counter() - wall0
+        return res
+    finally:
+        world.close()
+
+
+def _target_gap(world, state, target_id: int, best: float | None) -> float | None:
+    for a in world.actor_states():
+        if a.actor_id == target_id:
+            # Ego footprint centre lies ahead of the rear axle.
+            off = EGO_LENGTH / 2 - EGO_REAR_OVERHANG
+            ego = rectangle(state.x + off * math.cos(state.yaw), state.y + off * math.sin(state.yaw),
+                            state.yaw, EGO_LENGTH, EGO_WIDTH)
+            gap = rectangle_distance(ego, rectangle(a.x, a.y, a.yaw, a.length, a.width))
+            return gap if best is None else min(best, gap)
+    return best
+
+
+def _sample_trajectory(world, state, target_id, res: SimResult) -> None:
+    res.ego_xy.append((float(world.time), state.x, state.y, state.yaw))
+    if target_id is not None:
+        for a in world.actor_states():
+            if a.actor_id == target_id:
+                res.target_xy.append((float(world.time), a.x, a.y, a.yaw, a.length, a.width))
+
+
+def _max_jerk(t: np.ndarray, v: np.ndarray) -> float:
+    """Max |jerk| (m/s^3) from control-rate world velocities (K, 2): two finite differences."""
+    if len(t) < 4:
+        return 0.0
+    dt = np.diff(t)
+    keep = dt > 1e-6
+    acc = np.diff(v, axis=0)[keep] / dt[keep, None]
+    ta = 0.5 * (t[1:] + t[:-1])[keep]
+    dta = np.diff(ta)
+    ok = dta > 1e-6
+    jerk = np.linalg.norm(np.diff(acc, axis=0)[ok], axis=1) / dta[ok]
+    return float(jerk.max()) if jerk.size else 0.0
+
+
+def _distance_driven(res: SimResult, until: float) -> float:
+    s = np.interp(until, res.times, res.s_route)
+    return float(s - res.s_route[0])
+
+
+def _reference_distance(ref: SimResult, until: float, cruise: float) -> float:
+    """Distance the no_action run drove by time `until`; past its end (its collision) it
+    would have kept the initial speed, so extend it at that speed."""
+    end = float(ref.times[-1])
+    if until <= end:
+        return _distance_driven(ref, until)
+    return _distance_driven(ref, end) + cruise * (until - end)
+
+
+# ---------------------------------------------------------------------- one run
+
+def _base_row(campaign: Campaign, scenario: ScenarioSpec, job: RunJob) -> dict[str, Any]:
+    return {"scenario_id": job.scenario_id, "type": scenario.type, "run_index": job.run_index,
+            "seed": job.seed, "world": scenario.world, "route": scenario.ego.route,
+            "ego_speed_mps": scenario.ego.speed_mps, "planner": campaign.planner.name,
+            "controller": campaign.controller.name, "safety": campaign.safety.name}
+
+
+def _jitter_columns(scenario: ScenarioSpec, draw: Draw) -> dict[str, Any]:
+    out: dict[str, Any] = {"jitter_json": [{"kind": a.kind, "target": a.target, **o}
+                                           for a, o in zip(scenario.actors, draw.offsets, strict=True)],
+                           "redraws": draw.attempt}
+    for a, o in zip(scenario.actors, draw.offsets, strict=True):
+        if a.target:
+            out.update({"jitter_s_m": o["s_m"], "jitter_l_m": o["l_m"], "jitter_yaw_deg": o["yaw_deg"],
+                        "jitter_time_s": o["time_s"]})
+    return out
+
+
+def _collision_columns(res: SimResult, target_id: int | None) -> dict[str, Any]:
+    c = res.collision
+    if c is None:
+        return {"collided": False, "v_i": None, "collision_time_s": None, "collision_actor_kind": None,
+                "collision_with_target": None}
+    return {"collided": True, "v_i": float(c.impact_speed), "collision_time_s": float(c.time),
+            "collision_actor_kind": str(c.actor_kind),
+            "collision_with_target": target_id is not None and int(c.actor_id) == target_id}
+
+
+def _trajectory_payload(res: SimResult, ref: SimResult | None) -> dict[str, Any]:
+    out = {"ego": np.array(res.ego_xy, dtype=float), "target": np.array(res.target_xy, dtype=float)}
+    if res.collision is not None:
+        out["collision"] = np.asarray(res.collision.position, dtype=float)[:2]
+    if ref is not None:
+        out["ref_ego"] = np.array(ref.ego_xy, dtype=float)
+        if ref.collision is not None:
+            out["ref_collision"] = np.asarray(ref.collision.position, dtype=float)[:2]
+    return out
+
+
+def execute_run(campaign: Campaign, job: RunJob, options: RunOptions | None = None) -> dict[str, Any]:
+    """One run and its reference; returns a `runs` row (never raises for run errors)."""
+    options = options or RunOptions()
+    scenario = campaign.scenario(job.scenario_id)
+    row = _base_row(campaign, scenario, job)
+    wall0 = time.perf_counter()
+    budget = options.timeout_s if options.timeout_s is not None else campaign.run_timeout_s
+    hooks = options.hooks_factory(job) if options.hooks_factory is not None else None
+    try:
+        deadline = wall0 + budget
+        is_threat = scenario.type in THREAT_TYPES
+        from campaigns.planners.simple import NoActionPlanner
+
+        # 1. The no_action reference (redrawn until it collides, for threat families).
+        ref = None
+        for attempt in range(campaign.max_redraws + 1 if is_threat else 1):
+            draw = draw_jitter(scenario, job.seed, attempt)
+            ref = simulate(campaign, scenario, draw, NoActionPlanner(), deadline)
+            if ref.collided or not is_threat:
+                break
+        row.update(_jitter_columns(scenario, draw))
+        row["ref_wall_s"] = ref.wall_s
+        if is_threat and not ref.collided:
+            raise ReferenceMissError(
+                f"no_action did not collide in {campaign.max_redraws + 1} jitter draws: the scenario's "
+                f"threat is not timed to hit the ego (see docs/campaigns.md, redraw sweep)")
+        v_r = float(ref.collision.impact_speed) if ref.collided else None
+
+        # 2. The planner under test on the same draw (no_action is its own reference).
+        if campaign.planner.name == "no_action" and campaign.safety.name == "none" and hooks is None:
+            res = ref
+        else:
+            planner = build_planner(campaign.planner.model_dump())
+            safety = _build_safety(campaign.safety.model_dump())
+            res = simulate(campaign, scenario, draw, planner, deadline, hooks=hooks, safety=safety, job=job)
+
+        end = res.sim_time
+        dist = _distance_driven(res, end)
+        ref_dist = _reference_distance(ref, end, scenario.ego.speed_mps)
+        target_id = next((i + 1 for i, a in enumerate(scenario.actors) if a.target), None)
+        row.update(_collision_columns(res, target_id))
+        row.update({
+            "status": "ok",
+            "v_r": v_r,
+            "nns": nns_score(res.collided, row["v_i"], v_r) if is_threat else None,
+            "progress": dist / ref_dist if ref_dist > 1e-6 else None,
+            "distance_m": dist, "ref_distance_m": ref_dist, "sim_time_s": end,
+            "offroad": res.offroad_steps > 0, "offroad_time_s": res.offroad_steps * res.control_dt,
+            "min_target_distance_m": res.min_target_distance,
+            "max_abs_jerk_mps3": res.max_abs_jerk, "max_lat_accel_mps2": res.max_lat_accel,
+            "max_lateral_offset_m": res.max_lateral_offset, "tracker_fallbacks": res.tracker_fallbacks,
+            "planner_ms_mean": _mean(res.planner_ms), "planner_ms_max": max(res.planner_ms, default=None),
+            "controller_ms_mean": _mean(res.controller_ms),
+            "controller_ms_max": max(res.controller_ms, default=None),
+            "render_ms_mean": _mean(res.render_ms), "error": None,
+        })
+        if options.keep_trajectory:
+            row["_trajectory"] = _trajectory_payload(res, ref if res is not ref else None)
+    except Exception as exc:  # a failed run is a row, never a crash of the campaign
+        row.update({"status": "error", "error": f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"})
+    row["wall_s"] = time.perf_counter() - wall0
+    row["finished_at"] = time.time()
+    if hooks is not None:
+        try:
+            hooks.on_end({k: v for k, v in row.items() if not k.startswith("_")})
+        except Exception as exc:  # a broken logger must not lose the run
+            row["error"] = (row.get("error") or "") + f"\nhook on_end failed: {exc}"
+    return row
+
+
+def _mean(values: list[float]) -> float | None:
+    return float(np.mean(values)) if values else None

@@ -1,0 +1,348 @@
+"""The campaign file (DESIGN.md, "Campaign file"): pydantic models and a loader whose
+errors name the field and its position in the file.
+
+`load_campaign(path)` parses the YAML with PyYAML's composer (which keeps line/column
+marks on every node), validates it with the models below, then checks it against the
+worlds package (world names, actor kinds, waypoints inside the world's ground area).
+Any problem raises `CampaignError` before anything runs.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import re
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+THREAT_TYPES: tuple[str, ...] = ("stationary", "frontal", "side", "vru")
+SCENARIO_TYPES: tuple[str, ...] = (*THREAT_TYPES, "control")
+PLANNER_NAMES: tuple[str, ...] = ("bridgead", "expert", "no_action", "constant_velocity", "http")
+
+
+class CampaignError(ValueError):
+    """An invalid campaign file; the message names the field and its file position."""
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class PlannerSpec(_Strict):
+    name: str
+    checkpoint: str | None = None          # bridgead: a trained checkpoint (None: the shipped one if any)
+    config: str | None = None              # bridgead: "cpu" | "paper"
+    device: str | None = None              # bridgead: "cpu" | "cuda"
+    urls: list[str] | None = None          # http: model node URLs
+    timeout_s: float | None = Field(default=None, gt=0)   # http: per-request timeout
+
+    @field_validator("name")
+    @classmethod
+    def _known(cls, v: str) -> str:
+        if v not in PLANNER_NAMES:
+            raise ValueError(f"unknown planner {v!r}; known: {', '.join(PLANNER_NAMES)}")
+        return v
+
+    @model_validator(mode="after")
+    def _http_needs_urls(self) -> PlannerSpec:
+        if self.name == "http" and not self.urls:
+            raise ValueError("planner 'http' needs urls: [http://host:port, ...]")
+        return self
+
+
+class ControllerSpec(_Strict):
+    name: str = "mpc"
+    config: str | None = None              # path to a tuned YAML
+
+
+class SafetySpec(BaseModel):
+    # Extra keys are the safety layer's own parameters; campaigns.safety.build_safety
+    # validates them (called at load time when the layer is not `none`).
+    model_config = ConfigDict(extra="allow", frozen=True)
+    name: str = "none"
+
+
+class RenderSpec(_Strict):
+    width: int = Field(default=704, ge=16, le=4096)
+    height: int = Field(default=256, ge=16, le=4096)
+
+
+class EgoSpec(_Strict):
+    speed_mps: float = Field(gt=0.0, le=40.0)
+    route: Literal["straight", "left", "right"] = "straight"
+
+
+class JitterSpec(_Strict):
+    s_m: float = Field(default=0.0, ge=0.0, le=50.0)
+    l_m: float = Field(default=0.0, ge=0.0, le=10.0)
+    yaw_deg: float = Field(default=0.0, ge=0.0, le=180.0)
+    time_s: float = Field(default=0.0, ge=0.0, le=10.0)
+
+
+class ActorSpecModel(_Strict):
+    kind: str
+    target: bool = False
+    waypoints: list[tuple[float, float, float]] = Field(min_length=1)   # [t_s, s_m, l_m]
+    yaw_deg: float = Field(default=0.0, ge=-360.0, le=360.0)
+    jitter: JitterSpec = JitterSpec()
+
+    @field_validator("waypoints")
+    @classmethod
+    def _times_increase(cls, wps: list[tuple[float, float, float]]) -> list[tuple[float, float, float]]:
+        for i, wp in enumerate(wps):
+            if not all(math.isfinite(v) for v in wp):
+                raise ValueError(f"waypoint {i} has a non-finite value")
+            if wp[0] < 0:
+                raise ValueError(f"waypoint {i} has negative time {wp[0]}")
+            if i and wp[0] <= wps[i - 1][0]:
+                raise ValueError(f"waypoint times must increase strictly (waypoint {i}: {wp[0]} s)")
+        return wps
+
+
+class ScenarioSpec(_Strict):
+    id: str = Field(min_length=1, max_length=80)
+    type: Literal["stationary", "frontal", "side", "vru", "control"]
+    world: str
+    ego: EgoSpec
+    actors: list[ActorSpecModel] = Field(default_factory=list)
+    duration_s: float | None = Field(default=None, gt=0.0, le=120.0)   # overrides the campaign's
+    description: str = ""
+
+    @field_validator("id")
+    @classmethod
+    def _id_chars(cls, v: str) -> str:
+        if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]*", v):
+            raise ValueError(f"scenario id {v!r} may hold only letters, digits, '_', '.', '-'")
+        return v
+
+    @model_validator(mode="after")
+    def _targets(self) -> ScenarioSpec:
+        n_targets = sum(a.target for a in self.actors)
+        if self.type != "control" and n_targets != 1:
+            raise ValueError(f"a {self.type} scenario needs exactly one actor with target: true "
+                             f"(has {n_targets})")
+        if self.type == "control" and n_targets:
+            raise ValueError("a control scenario has no target actor")
+        return self
+
+
+class Campaign(_Strict):
+    name: str = Field(min_length=1)
+    seed: int = Field(default=0, ge=0)
+    runs_per_scenario: int = Field(default=10, ge=1, le=100000)
+    duration_s: float = Field(default=10.0, gt=0.0, le=120.0)
+    max_redraws: int = Field(default=10, ge=0, le=1000)   # jitter redraws when no_action misses
+    run_timeout_s: float = Field(default=600.0, gt=0.0)   # per-run wall clock
+    planner: PlannerSpec = PlannerSpec(name="bridgead")
+    controller: ControllerSpec = ControllerSpec()
+    safety: SafetySpec = SafetySpec()
+    render: RenderSpec = RenderSpec()
+    scenarios: list[ScenarioSpec] = Field(min_length=1)
+    # Not part of the file: filled by load_campaign.
+    source_path: str | None = None
+    source_sha256: str | None = None
+
+    def scenario(self, scenario_id: str) -> ScenarioSpec:
+        for sc in self.scenarios:
+            if sc.id == scenario_id:
+                return sc
+        raise KeyError(scenario_id)
+
+    def duration_of(self, scenario: ScenarioSpec) -> float:
+        return scenario.duration_s if scenario.duration_s is not None else self.duration_s
+
+    def with_overrides(self, planner: str | None = None, controller: str | None = None,
+                       runs: int | None = None) -> Campaign:
+        """A copy with the CLI's --planner / --controller / --runs applied."""
+        update: dict[str, Any] = {}
+        if planner is not None and planner != self.planner.name:
+            update["planner"] = PlannerSpec(name=planner)
+        if controller is not None and controller != self.controller.name:
+            update["controller"] = ControllerSpec(name=controller)
+        if runs is not None:
+            if runs < 1:
+                raise CampaignError(f"--runs must be at least 1 (got {runs})")
+            update["runs_per_scenario"] = runs
+        return self.model_copy(update=update)
+
+
+# ---------------------------------------------------------------- file positions
+
+def _compose(text: str, path: str) -> yaml.Node:
+    try:
+        node = yaml.compose(text, Loader=yaml.SafeLoader)
+    except yaml.YAMLError as exc:
+        raise CampaignError(f"{path}: not valid YAML: {exc}") from None
+    if node is None:
+        raise CampaignError(f"{path}: the file is empty")
+    return node
+
+
+def _check_duplicate_keys(node: yaml.Node, path: str) -> None:
+    # PyYAML silently keeps the last of duplicate keys; a campaign file must not.
+    if isinstance(node, yaml.MappingNode):
+        seen: dict[str, yaml.Node] = {}
+        for key, value in node.value:
+            if key.value in seen:
+                m = key.start_mark
+                raise CampaignError(f"{path}:{m.line + 1}:{m.column + 1}: duplicate key {key.value!r}")
+            seen[key.value] = key
+            _check_duplicate_keys(value, path)
+    elif isinstance(node, yaml.SequenceNode):
+        for item in node.value:
+            _check_duplicate_keys(item, path)
+
+
+def _node_at(root: yaml.Node, loc: tuple[Any, ...]) -> tuple[yaml.Node, bool]:
+    """The deepest node along `loc`; the flag tells whether it is a mapping key
+    (for unknown keys the key itself is the best position)."""
+    node, is_key = root, False
+    for part in loc:
+        if isinstance(node, yaml.MappingNode):
+            for key, value in node.value:
+                if key.value == part:
+                    node = value
+                    is_key = False
+                    break
+            else:
+                return node, is_key
+        elif isinstance(node, yaml.SequenceNode) and isinstance(part, int) and part < len(node.value):
+            node = node.value[part]
+        else:
+            return node, is_key
+    return node, is_key
+
+
+def _key_node(root: yaml.Node, loc: tuple[Any, ...]) -> yaml.Node | None:
+    parent, _ = _node_at(root, loc[:-1])
+    if isinstance(parent, yaml.MappingNode):
+        for key, _value in parent.value:
+            if key.value == loc[-1]:
+                return key
+    return None
+
+
+def position(root: yaml.Node, loc: tuple[Any, ...], path: str) -> str:
+    """`path:line:column` of the node at `loc` (a pydantic error location)."""
+    node = _key_node(root, loc) if loc else None
+    if node is None:
+        node, _ = _node_at(root, loc)
+    m = node.start_mark
+    return f"{path}:{m.line + 1}:{m.column + 1}"
+
+
+def field_name(loc: tuple[Any, ...]) -> str:
+    """`scenarios[2].actors[0].kind` from a location tuple."""
+    out = ""
+    for part in loc:
+        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
+    return out or "<file>"
+
+
+def _format_validation_error(exc: ValidationError, root: yaml.Node, path: str) -> str:
+    lines = []
+    for err in exc.errors():
+        # pydantic puts the model/union branch names into loc for some errors: drop non-data parts.
+        loc = tuple(p for p in err["loc"] if isinstance(p, int) or not str(p).startswith("function-"))
+        msg = err["msg"]
+        if err["type"] == "extra_forbidden":
+            msg = "unknown key"
+        elif err["type"] == "missing":
+            msg = "missing required field"
+        lines.append(f"{position(root, loc, path)}: {field_name(loc)}: {msg}")
+    return "invalid campaign file:\n  " + "\n  ".join(lines)
+
+
+# ---------------------------------------------------------------- checks against worlds
+
+def _world_checks(campaign: Campaign, root: yaml.Node, path: str) -> None:
+    from campaigns import world_adapter  # imports worlds lazily: schema errors come first
+
+    problems: list[str] = []
+    seen: dict[str, int] = {}
+    for i, sc in enumerate(campaign.scenarios):
+        if sc.id in seen:
+            problems.append(f"{position(root, ('scenarios', i, 'id'), path)}: scenarios[{i}].id: "
+                            f"duplicate scenario id {sc.id!r} (first at scenarios[{seen[sc.id]}])")
+        seen.setdefault(sc.id, i)
+        if sc.world not in world_adapter.world_names():
+            problems.append(f"{position(root, ('scenarios', i, 'world'), path)}: scenarios[{i}].world: "
+                            f"unknown world {sc.world!r}; known: {', '.join(world_adapter.world_names())}")
+            continue
+        routes = world_adapter.layout(sc.world).routes
+        if sc.ego.route not in routes:
+            loc = ("scenarios", i, "ego", "route")
+            problems.append(f"{position(root, loc, path)}: {field_name(loc)}: world {sc.world!r} has no "
+                            f"route {sc.ego.route!r}; routes: {', '.join(routes)}")
+        for j, actor in enumerate(sc.actors):
+            loc = ("scenarios", i, "actors", j)
+            if actor.kind not in world_adapter.actor_kinds():
+                problems.append(f"{position(root, (*loc, 'kind'), path)}: {field_name((*loc, 'kind'))}: "
+                                f"unknown actor kind {actor.kind!r}; known: "
+                                f"{', '.join(world_adapter.actor_kinds())}")
+            for k, (_t, s, lat) in enumerate(actor.waypoints):
+                # The extremes of the jitter must stay inside the world too.
+                for ds in {-actor.jitter.s_m, 0.0, actor.jitter.s_m}:
+                    for dl in {-actor.jitter.l_m, 0.0, actor.jitter.l_m}:
+                        why = world_adapter.outside_reason(sc.world, s + ds, lat + dl)
+                        if why:
+                            wl = (*loc, "waypoints", k)
+                            extra = "" if ds == 0 and dl == 0 else f" (with jitter {ds:+g} m, {dl:+g} m)"
+                            problems.append(f"{position(root, wl, path)}: {field_name(wl)}: waypoint "
+                                            f"(s={s + ds:g}, l={lat + dl:g}){extra} is outside the world "
+                                            f"{sc.world!r}: {why}")
+                            break
+                    else:
+                        continue
+                    break
+    if problems:
+        raise CampaignError("invalid campaign file:\n  " + "\n  ".join(problems))
+
+
+def _safety_check(campaign: Campaign, root: yaml.Node, path: str) -> None:
+    if campaign.safety.name == "none":
+        return
+    try:
+        from campaigns.safety import build_safety
+    except ImportError as exc:
+        raise CampaignError(f"{position(root, ('safety', 'name'), path)}: safety.name: safety layer "
+                            f"{campaign.safety.name!r} needs campaigns.safety, which is missing "
+                            f"({exc})") from None
+    try:
+        build_safety(campaign.safety.model_dump())
+    except (ValueError, KeyError, TypeError) as exc:
+        raise CampaignError(f"{position(root, ('safety',), path)}: safety: {exc}") from None
+
+
+def parse_campaign(text: str, path: str = "<campaign>", check_worlds: bool = True) -> Campaign:
+    """Validate campaign YAML text; raise CampaignError naming field and position."""
+    root = _compose(text, path)
+    _check_duplicate_keys(root, path)
+    data = yaml.safe_load(text)
+    if not isinstance(data, dict):
+        raise CampaignError(f"{path}:1:1: a campaign file is a mapping (name:, scenarios:, ...)")
+    for reserved in ("source_path", "source_sha256"):
+        if reserved in data:
+            raise CampaignError(f"{position(root, (reserved,), path)}: {reserved}: unknown key")
+    try:
+        campaign = Campaign.model_validate(data)
+    except ValidationError as exc:
+        raise CampaignError(_format_validation_error(exc, root, path)) from None
+    if check_worlds:
+        _world_checks(campaign, root, path)
+    _safety_check(campaign, root, path)
+    sha = hashlib.sha256(text.encode()).hexdigest()
+    return campaign.model_copy(update={"source_path": path, "source_sha256": sha})
+
+
+def load_campaign(path: str | Path, check_worlds: bool = True) -> Campaign:
+    """Read and validate a campaign file (see the module docstring)."""
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except OSError as exc:
+        raise CampaignError(f"{p}: cannot read the campaign file: {exc.strerror}") from None
+    return parse_campaign(text, str(p), check_worlds=check_worlds)

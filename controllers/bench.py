@@ -1,0 +1,66 @@
+"""The `controllers` section of `bridgead bench`: MPC step time against the IPOPT NMPC,
+and tracking error per controller on the double lane change at 15 m/s, measured side by
+side in one run on the physical car.
+
+The step time is what `TrackerStepInfo.solve_ms` reports for the MPC: linearise (one
+CasADi rollout with Jacobians) + QP update + OSQP solve + reading the solution; for the
+NMPC the whole IPOPT call. Both are taken over every control step of closed-loop runs
+of the same maneuvers, so they see the same states and references.
+
+The plant is the physical MuJoCo car. `controllers` does not import `worlds`; the bench
+resolves the plant by name at run time (PLANT_FACTORY), or takes a factory argument.
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+from collections.abc import Callable
+
+import numpy as np
+
+from controllers import build_tracker
+from controllers.harness import run_tracking
+from controllers.interface import Plant
+from controllers.maneuvers import build_maneuver, maneuver_origin
+
+PLANT_FACTORY = "worlds.plant:MujocoCarPlant"
+TIMING_SET = (("double_lane_change", 15.0), ("curve", 15.0), ("slalom", 10.0), ("hard_stop", 15.0))
+
+
+def _default_plant() -> Plant:
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    module, name = PLANT_FACTORY.split(":")
+    return getattr(importlib.import_module(module), name)("straight")
+
+
+def section(quick: bool = False, plant_factory: Callable[[], Plant] | None = None) -> dict:
+    plant = (plant_factory or _default_plant)()
+    timing_set = TIMING_SET[:2] if quick else TIMING_SET
+    repeats = 1 if quick else 2
+    figures: dict[str, float | int | str] = {}
+    step_ms: dict[str, list[float]] = {"mpc": [], "nmpc": []}
+    for _rep in range(repeats):
+        for maneuver, speed in timing_set:
+            traj = build_maneuver(maneuver, speed).transformed(*maneuver_origin(maneuver))
+            for name in ("mpc", "nmpc"):
+                _, log = run_tracking(plant, build_tracker(name), traj)
+                step_ms[name] += log.solve_ms[1:]        # the first step pays one-off set-up costs
+    mpc = np.asarray(step_ms["mpc"])
+    nmpc = np.asarray(step_ms["nmpc"])
+    figures["mpc_step_ms_p50"] = float(np.percentile(mpc, 50))
+    figures["mpc_step_ms_p99"] = float(np.percentile(mpc, 99))
+    figures["nmpc_step_ms_p50"] = float(np.percentile(nmpc, 50))
+    figures["nmpc_step_ms_p99"] = float(np.percentile(nmpc, 99))
+    figures["mpc_speedup_vs_nmpc"] = figures["nmpc_step_ms_p50"] / figures["mpc_step_ms_p50"]
+    figures["mpc_timing_steps"] = int(mpc.size)
+    traj = build_maneuver("double_lane_change", 15.0).transformed(*maneuver_origin("double_lane_change"))
+    for name in ("mpc", "nmpc", "pure_pursuit", "stanley"):
+        metrics, _ = run_tracking(plant, build_tracker(name), traj)
+        figures[f"{name}_dlc15_lateral_rms_m"] = metrics["lateral_rms_m"]
+        figures[f"{name}_dlc15_lateral_max_m"] = metrics["lateral_max_m"]
+        figures[f"{name}_dlc15_fallback_steps"] = metrics["fallback_steps"]
+    figures["mpc_vs_nmpc_lateral_rms_ratio"] = (figures["mpc_dlc15_lateral_rms_m"]
+                                                / figures["nmpc_dlc15_lateral_rms_m"])
+    figures["plant"] = PLANT_FACTORY if plant_factory is None else "custom"
+    return figures

@@ -1,0 +1,157 @@
+"""`bridgead run` / `bridgead report` end to end on the smoke campaign: determinism across
+worker counts, resume after a killed worker and after a killed campaign, refusal to mix
+campaigns, reports."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from campaigns.store import TIMING_COLUMNS, read_rows
+
+ROOT = Path(__file__).resolve().parents[1]
+SMOKE = str(ROOT / "campaigns" / "smoke.yaml")
+
+
+def _run(*args: str, check_rc: int | None = 0) -> subprocess.CompletedProcess:
+    env = dict(os.environ, MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"))
+    proc = subprocess.run([sys.executable, "-m", "bridgead.cli", *args], capture_output=True, text=True,
+                          cwd=ROOT, env=env, timeout=600)
+    if check_rc is not None:
+        assert proc.returncode == check_rc, proc.stderr[-3000:]
+    return proc
+
+
+def _figures(out: Path) -> list[dict]:
+    return [{k: v for k, v in r.items() if k not in TIMING_COLUMNS} for r in read_rows(out)]
+
+
+@pytest.fixture(scope="module")
+def one_worker(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("smoke1") / "out"
+    _run("run", SMOKE, "--out", str(out), "--runs", "1", "--workers", "1")
+    return out
+
+
+def test_smoke_rows_identical_with_one_and_two_workers(one_worker, tmp_path):
+    out2 = tmp_path / "out2"
+    _run("run", SMOKE, "--out", str(out2), "--runs", "1", "--workers", "2")
+    a, b = _figures(one_worker), _figures(out2)
+    assert len(a) == 3 and all(r["status"] == "ok" for r in a)
+    assert a == b
+
+
+def test_summary_report_and_plots(one_worker):
+    s = json.loads((one_worker / "summary.json").read_text())
+    for key in ("campaign", "planner", "controller", "safety", "runs", "errors", "complete", "nns",
+                "collision_rate", "progress", "by_type", "by_scenario"):
+        assert key in s
+    assert s["campaign"] == "smoke" and s["planner"] == "expert" and s["complete"] and s["runs"] == 3
+    assert set(s["by_type"]) == {"stationary", "frontal", "control"}
+    assert s["by_type"]["control"]["nns"] is None
+    assert 0.0 <= s["nns"] <= 5.0
+    md = (one_worker / "report.md").read_text()
+    assert "NNS stationary" in md and "smoke-frontal-car" in md
+    for png in ("nns_by_family.png", "impact_speeds.png", "bev_smoke-stationary-car.png"):
+        assert (one_worker / "plots" / png).stat().st_size > 1000
+    assert len(list((one_worker / "trajectories").glob("*.npz"))) == 3
+
+
+def test_resume_does_nothing_when_done_and_refuses_another_campaign(one_worker, tmp_path):
+    proc = _run("run", SMOKE, "--out", str(one_worker), "--runs", "1", "--workers", "1")
+    assert "3 already done, 0 to run" in proc.stderr
+    other = _run("run", SMOKE, "--out", str(one_worker), "--planner", "no_action", check_rc=2)
+    assert "different campaign" in other.stderr and "planner" in other.stderr
+    changed = tmp_path / "changed.yaml"
+    changed.write_text(Path(SMOKE).read_text().replace("seed: 7", "seed: 8"))
+    other = _run("run", str(changed), "--out", str(one_worker), check_rc=2)
+    assert "campaign_sha256" in other.stderr
+
+
+def test_report_places_result_dirs_side_by_side(one_worker, tmp_path):
+    nofix = tmp_path / "noaction"
+    _run("run", SMOKE, "--out", str(nofix), "--runs", "1", "--workers", "1", "--planner", "no_action")
+    s = json.loads((nofix / "summary.json").read_text())
+    assert s["planner"] == "no_action" and s["nns"] == pytest.approx(0.0, abs=0.05)
+    assert s["collision_rate"] == 1.0
+    report = tmp_path / "cmp" / "compare.md"
+    _run("report", str(one_worker), str(nofix), "--out", str(report))
+    text = report.read_text()
+    assert "expert (out)" in text and "no_action (noaction)" in text
+    assert report.with_suffix(".nns.png").exists()
+
+
+def _children(pid: int) -> list[int]:
+    try:
+        with open(f"/proc/{pid}/task/{pid}/children") as f:
+            return [int(p) for p in f.read().split()]
+    except OSError:
+        out = subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True)
+        return [int(p) for p in out.stdout.split()]
+
+
+def _rows_in(db: Path) -> int:
+    if not db.exists():
+        return 0
+    try:
+        con = sqlite3.connect(db, timeout=5)
+        try:
+            return con.execute("SELECT COUNT(*) FROM runs").fetchone()[0]
+        finally:
+            con.close()
+    except sqlite3.OperationalError:
+        return 0
+
+
+def _start(out: Path) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "bridgead.cli", "run", SMOKE, "--out", str(out),
+                             "--workers", "2"], cwd=ROOT, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+
+
+def _wait_for_rows(proc: subprocess.Popen, db: Path, n: int, timeout: float = 240) -> None:
+    end = time.time() + timeout
+    while _rows_in(db) < n:
+        assert proc.poll() is None, "campaign ended before the kill"
+        assert time.time() < end, "no rows appeared"
+        time.sleep(0.2)
+
+
+def test_killed_worker_and_killed_campaign_lose_nothing_and_duplicate_nothing(tmp_path):
+    out = tmp_path / "out"
+    db = out / "results.sqlite"
+    # 1. SIGKILL one worker mid-run: its run is run again, the campaign completes.
+    proc = _start(out)
+    _wait_for_rows(proc, db, 1)
+    workers = [p for p in _children(proc.pid) if Path(f"/proc/{p}").exists()]
+    assert workers, "no worker processes found"
+    os.kill(workers[0], signal.SIGKILL)
+    _, err = proc.communicate(timeout=600)
+    assert proc.returncode == 0, err[-3000:]
+    assert "a worker died" in err
+    rows = read_rows(out)
+    assert len(rows) == 6 and all(r["status"] == "ok" for r in rows)
+
+    # 2. SIGKILL the whole campaign (parent and workers) mid-run, then resume.
+    out2 = tmp_path / "out2"
+    db2 = out2 / "results.sqlite"
+    proc = _start(out2)
+    _wait_for_rows(proc, db2, 2)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait(timeout=60)
+    done = _rows_in(db2)
+    assert 2 <= done < 6
+    again = _run("run", SMOKE, "--out", str(out2), "--workers", "2")
+    assert f"{done} already done, {6 - done} to run" in again.stderr
+    rows2 = read_rows(out2)
+    assert len(rows2) == 6 and len({(r["scenario_id"], r["run_index"]) for r in rows2}) == 6
+    # The per-run figures do not depend on what was killed when.
+    assert _figures(out2) == _figures(out)

@@ -1,0 +1,77 @@
+"""NNS, its aggregation on hand-made rows, and stable seeds."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import pytest
+
+from campaigns.jobs import derive_seed, plan_jobs
+from campaigns.metrics import aggregate, nns
+from campaigns.schema import parse_campaign
+
+
+def test_nns_formula():
+    assert nns(False, None, None) == 5.0
+    assert nns(True, 0.0, 10.0) == 4.0
+    assert nns(True, 5.0, 10.0) == pytest.approx(2.0)
+    assert nns(True, 10.0, 10.0) == 0.0
+    assert nns(True, 14.0, 10.0) == 0.0          # faster than the reference: clipped at 0
+    with pytest.raises(ValueError):
+        nns(True, None, 10.0)
+    with pytest.raises(ValueError):
+        nns(True, 3.0, 0.0)
+
+
+def _row(sid, typ, collided, n=None, progress=1.0, status="ok"):
+    return {"scenario_id": sid, "type": typ, "status": status, "collided": collided,
+            "nns": n, "progress": progress, "v_i": 3.0 if collided else None, "v_r": 10.0, "redraws": 0}
+
+
+def test_aggregation_means_runs_then_scenarios_then_families():
+    rows = [
+        # stationary: scenario A mean 3.0 (5, 1), scenario B mean 5.0 -> family 4.0
+        _row("A", "stationary", False, 5.0), _row("A", "stationary", True, 1.0, 0.5),
+        _row("B", "stationary", False, 5.0),
+        # frontal: one scenario, mean 1.0 -> family 1.0
+        _row("C", "frontal", True, 0.0), _row("C", "frontal", True, 2.0),
+        # an error row is counted but not averaged
+        _row("C", "frontal", None, None, None, status="error"),
+        # control: progress only
+        _row("D", "control", False, None, 0.8), _row("D", "control", False, None, 1.0),
+    ]
+    agg = aggregate(rows)
+    assert agg["by_scenario"]["A"]["nns"] == pytest.approx(3.0)
+    assert agg["by_scenario"]["A"]["collision_rate"] == pytest.approx(0.5)
+    assert agg["by_type"]["stationary"]["nns"] == pytest.approx(4.0)
+    assert agg["by_type"]["stationary"]["collision_rate"] == pytest.approx(0.25)   # mean of 0.5 and 0
+    assert agg["by_type"]["frontal"]["nns"] == pytest.approx(1.0)
+    assert agg["by_type"]["frontal"]["errors"] == 1
+    assert agg["by_type"]["control"]["nns"] is None
+    assert agg["by_type"]["control"]["progress"] == pytest.approx(0.9)
+    assert agg["nns"] == pytest.approx(2.5)                       # mean of the two threat families
+    assert agg["collision_rate"] == pytest.approx((0.25 + 1.0) / 2)
+    assert agg["runs"] == 7 and agg["errors"] == 1
+
+
+def test_seeds_are_stable_across_processes_and_distinct():
+    a = derive_seed(0, "stationary-car-straight", 3)
+    assert a == derive_seed(0, "stationary-car-straight", 3)
+    assert len({derive_seed(0, "x", i) for i in range(50)}) == 50
+    assert derive_seed(0, "x", 0) != derive_seed(1, "x", 0) != derive_seed(0, "y", 0)
+    code = "from campaigns.jobs import derive_seed; print(derive_seed(0, 'stationary-car-straight', 3))"
+    env = dict(os.environ, PYTHONHASHSEED="12345")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True)
+    assert int(out.stdout) == a
+
+
+def test_plan_jobs_covers_every_run_in_file_order():
+    c = parse_campaign("name: t\nruns_per_scenario: 3\nplanner: {name: expert}\nscenarios:\n"
+                       "  - {id: b, type: control, world: straight, ego: {speed_mps: 5}}\n"
+                       "  - {id: a, type: control, world: curve, ego: {speed_mps: 5}}\n", "t.yaml")
+    jobs = plan_jobs(c)
+    assert [(j.scenario_id, j.run_index) for j in jobs] == [("b", 0), ("b", 1), ("b", 2),
+                                                            ("a", 0), ("a", 1), ("a", 2)]
+    assert jobs[0].seed == derive_seed(0, "b", 0)

@@ -1,0 +1,99 @@
+"""Campaign files: the shipped ones load; invalid ones are rejected with field and position."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from campaigns.schema import CampaignError, load_campaign, parse_campaign
+
+ROOT = Path(__file__).resolve().parents[1]
+GOOD = """\
+name: t
+seed: 1
+runs_per_scenario: 2
+duration_s: 5
+planner: {name: expert}
+scenarios:
+  - id: a
+    type: stationary
+    world: straight
+    ego: {speed_mps: 10}
+    actors:
+      - kind: car
+        target: true
+        waypoints: [[0, 40, 0]]
+        jitter: {s_m: 2, l_m: 0.5}
+"""
+
+
+def _error(text: str) -> str:
+    with pytest.raises(CampaignError) as info:
+        parse_campaign(text, "c.yaml")
+    return str(info.value)
+
+
+def test_shipped_campaigns_load():
+    ncap = load_campaign(ROOT / "campaigns" / "ncap.yaml")
+    fams = {}
+    for sc in ncap.scenarios:
+        fams[sc.type] = fams.get(sc.type, 0) + 1
+    assert all(fams.get(f, 0) >= 5 for f in ("stationary", "frontal", "side", "vru", "control")), fams
+    assert ncap.runs_per_scenario == 10
+    assert all(8 <= sc.ego.speed_mps <= 17 for sc in ncap.scenarios)
+    smoke = load_campaign(ROOT / "campaigns" / "smoke.yaml")
+    assert smoke.source_sha256 and len(smoke.scenarios) >= 2
+
+
+def test_good_text_parses():
+    c = parse_campaign(GOOD, "c.yaml")
+    assert c.scenarios[0].actors[0].jitter.s_m == 2
+
+
+@pytest.mark.parametrize("old,new,field,line", [
+    ("seed: 1", "seed: 1\nsede: 3", "sede: unknown key", 3),
+    ("    type: stationary\n", "", "scenarios[0].type: missing required field", 7),
+    ("runs_per_scenario: 2", "runs_per_scenario: -1", "runs_per_scenario", 3),
+    ("duration_s: 5", "duration_s: soon", "duration_s", 4),
+    ("world: straight", "world: moon", "unknown world 'moon'", 9),
+    ("kind: car", "kind: spaceship", "unknown actor kind 'spaceship'", 12),
+    ("[[0, 40, 0]]", "[[0, 900, 0]]", "outside the world", 14),
+    ("jitter: {s_m: 2, l_m: 0.5}", "jitter: {s_m: 2, l_m: 0.5, roll: 3}", "roll: unknown key", 15),
+    ("{name: expert}", "{name: magic}", "unknown planner 'magic'", 5),
+])
+def test_invalid_files_name_field_and_position(old, new, field, line):
+    assert old in GOOD
+    msg = _error(GOOD.replace(old, new, 1))
+    assert field in msg, msg
+    assert f"c.yaml:{line}:" in msg, msg
+
+
+def test_duplicate_scenario_id_and_duplicate_key():
+    dup = GOOD + GOOD[GOOD.index("  - id: a"):]
+    msg = _error(dup)
+    assert "duplicate scenario id 'a'" in msg and "c.yaml:16:" in msg, msg
+    assert "duplicate key 'seed'" in _error(GOOD.replace("seed: 1", "seed: 1\nseed: 2"))
+
+
+def test_jitter_extremes_must_stay_inside_the_world():
+    # s = 395 is inside the straight world's ground area (road to 300 m + margin), 395 + 10 is not.
+    msg = _error(GOOD.replace("[[0, 40, 0]]", "[[0, 330, 0]]").replace("s_m: 2", "s_m: 15"))
+    assert "with jitter" in msg, msg
+
+
+def test_threat_scenario_needs_one_target():
+    assert "exactly one actor with target: true" in _error(GOOD.replace("target: true", "target: false"))
+
+
+def test_cli_rejects_invalid_file_with_exit_2_and_writes_nothing(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(GOOD.replace("world: straight", "world: moon"))
+    out = tmp_path / "out"
+    proc = subprocess.run([sys.executable, "-m", "bridgead.cli", "run", str(bad), "--out", str(out)],
+                          capture_output=True, text=True, cwd=ROOT)
+    assert proc.returncode == 2, proc.stderr
+    assert "unknown world 'moon'" in proc.stderr and "bad.yaml:9:" in proc.stderr
+    assert not out.exists()

@@ -1,0 +1,120 @@
+"""Data generation: scene sampling, expert-driven recording, the shard format, resumability
+and detection of corrupt or half-written shards."""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import warnings
+from collections import Counter
+
+import numpy as np
+import pytest
+from pipeline_data import TINY_SCENES, TINY_SEED, tiny_dataset
+
+from bridgead.data import ShardError, list_shards, read_scene, verify_shard
+from bridgead.data.format import check_shapes, shard_paths
+from bridgead.interface import ACTOR_CLASSES, CAMERA_NAMES, T_MOT, T_PLAN
+from campaigns.datagen.scenes import WORLD_ROUTES, clip_to_world, sample_scene
+
+
+@pytest.fixture(scope="module")
+def data_dir():
+    return tiny_dataset()
+
+
+def test_scene_sampling_is_seeded_and_covers_worlds_families_and_kinds():
+    assert sample_scene(5, 1).to_json() == sample_scene(5, 1).to_json()
+    assert sample_scene(5, 1).to_json() != sample_scene(5, 2).to_json()
+    from worlds.layouts import LAYOUTS
+    from worlds.world import validate_actors
+
+    pairs, families, kinds = Counter(), Counter(), Counter()
+    for i in range(150):
+        scene = clip_to_world(sample_scene(i, 0))
+        pairs[(scene.world, scene.route)] += 1
+        families[scene.family] += 1
+        kinds.update(a.kind for a in scene.actors)
+        assert 6.0 <= scene.duration <= 20.0
+        assert sum(a.target for a in scene.actors) == (0 if scene.family == "none" else 1)
+        # Every generated actor is valid for its world (waypoints inside the ground area).
+        validate_actors(LAYOUTS[scene.world](), [a.to_spec(k + 1) for k, a in enumerate(scene.actors)])
+    assert set(pairs) == set(WORLD_ROUTES)
+    assert set(families) == {"none", "stationary", "frontal", "side", "vru"}
+    assert set(kinds) == set(ACTOR_CLASSES)
+
+
+def test_recorded_frames_have_documented_shapes_and_consistent_ground_truth(data_dir):
+    shards = list_shards(data_dir)
+    assert len(shards) == TINY_SCENES
+    for path, meta in shards:
+        frames = read_scene(path)
+        assert len(frames) == meta["frames"] >= 5          # 2.5 s at 2 Hz: t = 0 ... 2.5
+        times = [f.timestamp for f in frames]
+        assert np.allclose(np.diff(times), 0.5, atol=1e-6)
+        for f in frames:
+            check_shapes(f)
+            imgs = f.decoded_images()
+            assert set(imgs) == set(CAMERA_NAMES)
+            assert all(im.shape == (96, 256, 3) and im.dtype == np.uint8 for im in imgs.values())
+            assert f.command in (0, 1, 2)
+            assert f.gt_future.shape[1:] == (T_MOT, 2) and f.ego_future.shape == (T_PLAN, 2)
+            # The scene did not end in a collision, so every ego future is known.
+            assert f.ego_future_valid.all() or meta["scene"]["collided"]
+        # Ego future = where the ego really is 0.5 s later, in this frame's ego frame.
+        for a, b in zip(frames[:-1], frames[1:], strict=True):
+            later = np.linalg.inv(a.ego2world) @ np.append(b.ego2world[:2, 3], [0.0, 1.0])
+            assert np.allclose(a.ego_future[0], later[:2], atol=1e-3)
+            # and it moves forward at about its speed.
+            assert abs(a.ego_future[0, 0] - 0.5 * a.speed) < 0.5 * 0.5 * max(a.speed, 2.0)
+        # A stationary actor's future is where it stands; a moving actor's future moves.
+        first = frames[0]
+        for n in range(len(first.gt_boxes)):
+            speed = math.hypot(*first.gt_boxes[n, 7:9])
+            step = np.linalg.norm(first.gt_future[n, 0] - first.gt_boxes[n, :2])
+            if first.gt_future_valid[n, 0]:
+                assert step == pytest.approx(0.5 * speed, abs=0.3)
+
+
+def test_rerun_is_a_no_op_and_other_options_are_refused(data_dir):
+    from campaigns.datagen.generate import GenerateOptions, generate
+
+    summary = generate(GenerateOptions(out=data_dir, scenes=TINY_SCENES, seed=TINY_SEED, max_duration_s=2.5,
+                                       progress=False))
+    assert summary["generated_now"] == 0 and summary["skipped_existing"] == TINY_SCENES
+    with pytest.raises(ValueError, match="use another --out"):
+        generate(GenerateOptions(out=data_dir, scenes=TINY_SCENES, seed=TINY_SEED + 1, max_duration_s=2.5,
+                                 progress=False))
+
+
+def test_corrupt_truncated_and_half_written_shards_are_skipped_with_a_warning(data_dir, tmp_path):
+    copy = tmp_path / "data"
+    shutil.copytree(data_dir, copy)
+    npz0, meta0 = shard_paths(copy, 0)
+    npz1, meta1 = shard_paths(copy, 1)
+    # Flip one byte in the middle of shard 0: same size, different hash.
+    raw = bytearray(npz0.read_bytes())
+    raw[len(raw) // 2] ^= 0xFF
+    npz0.write_bytes(bytes(raw))
+    with pytest.raises(ShardError, match="SHA-256 mismatch"):
+        verify_shard(npz0)
+    with pytest.warns(UserWarning, match="skipping shard"):
+        good = list_shards(copy)
+    assert [p.name for p, _ in good] == [npz1.name]
+    # Truncated shard 1.
+    npz1.write_bytes(npz1.read_bytes()[:1000])
+    with pytest.raises(ShardError, match="truncated"):
+        verify_shard(npz1)
+    # A shard without its sidecar is half-written.
+    meta1.unlink()
+    with pytest.raises(ShardError, match="half-written"):
+        verify_shard(npz1)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        assert list_shards(copy) == []
+    assert len(caught) == 2
+    # Reading a damaged shard never returns garbage frames.
+    with pytest.raises(ShardError):
+        read_scene(npz0)
+    assert json.loads(meta0.read_text())["frames"] >= 5

@@ -1,0 +1,68 @@
+"""Output shapes of both configurations, parameter counts and checkpoint size of `cpu`."""
+
+import io
+
+import torch
+from model_rig import model_inputs
+
+from bridgead.model.bridgead import BridgeAD
+from bridgead.model.config import get_config
+
+
+def check_shapes(cfg, out, b):
+    n, nm, m, c = cfg.num_queries, cfg.num_map_queries, cfg.motion_modes, cfg.embed_dims
+    mp = cfg.plan_modes * cfg.num_commands
+    assert len(out["det"]) == cfg.num_det_layers + int(cfg.mot2det)
+    for layer in out["det"]:
+        assert layer["anchor"].shape == (b, n, 11)
+        assert layer["cls"].shape == (b, n, cfg.num_classes)
+    assert len(out["map"]) == cfg.num_map_layers
+    assert out["map"][-1]["points"].shape == (b, nm, cfg.map_points, 2)
+    assert out["map"][-1]["cls"].shape == (b, nm, 3)
+    assert out["boxes"].shape == (b, n, 9)
+    assert out["track_ids"].shape == (b, n) and out["track_ids"].dtype == torch.long
+    assert out["motion"].shape == (b, n, m, 12, 2)
+    assert out["motion_scores"].shape == (b, n, m)
+    assert out["motion_queries"].shape == (b, n, m, 12, c)
+    assert out["plan_modes"].shape == (b, mp, 6, 2)
+    assert out["plan_scores"].shape == (b, mp)
+    assert out["plan_queries"].shape == (b, mp, 6, c)
+    assert out["plan"].shape == (b, 6, 2)
+    # the chosen mode belongs to the commanded group
+    assert torch.all(out["plan_mode_index"] // cfg.plan_modes == out["command"])
+    for key in ("boxes", "motion", "plan_modes", "plan"):
+        assert torch.isfinite(out[key]).all(), key
+
+
+def test_cpu_config_shapes_over_frames_and_size():
+    cfg = get_config("cpu")
+    assert (cfg.embed_dims <= 128 and cfg.num_queries == 50 and cfg.num_map_queries == 30
+            and cfg.plan_modes == 6 and cfg.num_commands == 3 and cfg.t_plan == 6)
+    torch.manual_seed(0)
+    model = BridgeAD(cfg)
+    params = model.num_parameters()
+    assert params < 5_000_000
+    buf = io.BytesIO()
+    torch.save(model.state_dict(), buf)
+    assert buf.tell() < 25 * 2 ** 20
+    with torch.no_grad():
+        for frame in range(2):
+            out = model(**model_inputs(cfg, batch=2, frame=frame))
+            check_shapes(cfg, out, 2)
+
+
+def test_paper_config_sizes_and_forward():
+    paper = get_config("paper")
+    assert (paper.embed_dims, paper.num_queries, paper.num_map_queries, paper.motion_modes) == (256, 900, 100, 6)
+    assert (paper.t_mot, paper.t_plan, paper.memory_frames, paper.t_m2m, paper.t_p2p) == (12, 6, 3, 6, 3)
+    assert (paper.image_width, paper.image_height) == (704, 256)
+    # Full-size paper forward runs in `bridgead bench`; here a reduced input and query count keep it quick.
+    cfg = get_config("paper", image_height=64, image_width=160, num_queries=60, num_temp_instances=30,
+                     num_map_queries=20)
+    torch.manual_seed(0)
+    model = BridgeAD(cfg).eval()
+    assert model.num_parameters() > 20_000_000      # a ResNet-50 backbone
+    with torch.no_grad():
+        for frame in range(2):
+            out = model(**model_inputs(cfg, batch=1, frame=frame))
+    check_shapes(cfg, out, 1)

@@ -1,0 +1,123 @@
+"""Training: schedule, streaming sampler, the two-stage trainer on real generated data
+(finite, falling losses), exact resume after an interruption, the non-finite guard."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+import torch
+from pipeline_data import tiny_checkpoint, tiny_dataset, tiny_train_options
+
+from bridgead.data import StreamSampler, read_scene
+from bridgead.data.format import list_shards, write_scene
+from bridgead.training import TrainingDiverged, train
+from bridgead.training.checkpoint import load_model_checkpoint, stage1_path, state_path
+from bridgead.training.schedule import lr_factor
+
+
+def test_schedule_warms_up_linearly_then_anneals_to_the_floor():
+    f = [lr_factor(s, 100, 10, 0.05) for s in range(100)]
+    assert f[0] == pytest.approx(0.1) and f[9] == pytest.approx(1.0)
+    assert np.all(np.diff(f[:10]) > 0)
+    assert np.all(np.diff(f[10:]) <= 1e-12)
+    assert f[-1] == pytest.approx(0.05, abs=2e-3)
+    with pytest.raises(ValueError):
+        lr_factor(0, 0, 0)
+
+
+def test_stream_sampler_plays_consecutive_frames_and_resumes_exactly():
+    lengths = [3, 5, 2, 4]
+    sampler = StreamSampler(lengths, batch_size=2, seed=7)
+    seen = {0: [], 1: []}
+    dealt = []                                   # scenes in the order they were dealt
+    for _ in range(20):
+        for b, item in enumerate(sampler.next()):
+            seen[b].append(item)
+            if item.starts_scene:
+                dealt.append(item.scene)
+    for items in seen.values():
+        for prev, cur in zip(items[:-1], items[1:], strict=True):
+            if cur.starts_scene:
+                assert cur.frame == 0 and prev.frame == lengths[prev.scene] - 1
+            else:
+                assert cur.scene == prev.scene and cur.frame == prev.frame + 1
+    # Every scene is dealt once per epoch.
+    assert sorted(dealt[:4]) == [0, 1, 2, 3] and sorted(dealt[4:8]) == [0, 1, 2, 3]
+    # Resume: a sampler restored from a state dict continues identically.
+    a = StreamSampler(lengths, 2, seed=7)
+    for _ in range(9):
+        a.next()
+    b = StreamSampler(lengths, 2, seed=7)
+    b.load_state_dict(a.state_dict())
+    for _ in range(15):
+        assert [vars(x) for x in a.next()] == [vars(x) for x in b.next()]
+    with pytest.raises(ValueError, match="seed"):
+        StreamSampler(lengths, 2, seed=8).load_state_dict(a.state_dict())
+
+
+def _log(path):
+    return [json.loads(line) for line in open(str(path) + ".log.jsonl")]
+
+
+def test_two_stage_training_gives_finite_falling_losses_and_checkpoints():
+    ckpt = tiny_checkpoint()
+    log = _log(ckpt)
+    s1 = [r for r in log if r["stage"] == 1 and not r.get("skipped")]
+    s2 = [r for r in log if r["stage"] == 2 and not r.get("skipped")]
+    assert len(s1) == 3 and len(s2) == 6
+    for r in s1 + s2:
+        assert all(np.isfinite(v) for k, v in r.items() if isinstance(v, float))
+    # Stage 1 trains perception only; stage 2 adds motion and planning.
+    assert all(r["plan"] == 0.0 and r["motion"] == 0.0 for r in s1)
+    assert all(r["plan"] > 0.0 and r["motion"] > 0.0 for r in s2)
+    assert s1[-1]["det_cls"] < s1[0]["det_cls"]
+    assert np.mean([r["plan"] for r in s2[-2:]]) < np.mean([r["plan"] for r in s2[:2]])
+    data = load_model_checkpoint(ckpt)
+    assert data["meta"]["stage"] == 2 and not data["meta"]["partial"]
+    assert data["config"]["name"] == "cpu"
+    assert load_model_checkpoint(stage1_path(ckpt))["meta"]["stage"] == 1
+    assert not state_path(ckpt).exists()          # a finished run leaves no resume state
+
+
+def test_interrupted_training_resumes_to_identical_weights(tmp_path):
+    data = tiny_dataset()
+    init = stage1_path(tiny_checkpoint())
+    full = tmp_path / "full.pt"
+    train(tiny_train_options(data, full, init=init, stage2_steps=3, checkpoint_every=1))
+    cut = tmp_path / "cut.pt"
+    # time limit ~0: stops (with a saved state) at the first checkpoint, after one step.
+    train(tiny_train_options(data, cut, init=init, stage2_steps=3, checkpoint_every=1, time_limit_s=1e-6))
+    assert state_path(cut).exists()
+    assert load_model_checkpoint(cut)["meta"]["partial"]
+    train(tiny_train_options(data, cut, init=init, stage2_steps=3, checkpoint_every=1))
+    assert not state_path(cut).exists()
+    a, b = load_model_checkpoint(full)["model"], load_model_checkpoint(cut)["model"]
+    assert a.keys() == b.keys()
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    assert [r["total"] for r in _log(full)] == [r["total"] for r in _log(cut)]
+    # Changing an option that defines the run refuses to resume a foreign state.
+    train(tiny_train_options(data, tmp_path / "x.pt", init=init, stage2_steps=3, checkpoint_every=1,
+                             time_limit_s=1e-6))
+    with pytest.raises(ValueError, match="other options"):
+        train(tiny_train_options(data, tmp_path / "x.pt", init=init, stage2_steps=3, checkpoint_every=1,
+                                 lr=5e-4))
+
+
+def test_non_finite_losses_are_skipped_then_training_stops(tmp_path):
+    src = tiny_dataset()
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    shutil.copy(src / "dataset.json", bad / "dataset.json")
+    for k, (path, meta) in enumerate(list_shards(src)):
+        frames = read_scene(path)
+        for f in frames:
+            f.ego_future = np.full_like(f.ego_future, np.nan)       # poisoned targets
+        write_scene(bad, k, frames, meta["scene"])
+    init = stage1_path(tiny_checkpoint())
+    with pytest.raises(TrainingDiverged, match="consecutive non-finite"):
+        train(tiny_train_options(bad, tmp_path / "nan.pt", init=init, stage2_steps=5, max_nonfinite=2))
+    log = _log(tmp_path / "nan.pt")
+    assert [r.get("skipped") for r in log] == [True, True]

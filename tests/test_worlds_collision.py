@@ -1,0 +1,61 @@
+"""Collisions from MuJoCo contacts, impact speeds, and leaving the drivable area."""
+
+import pytest
+
+from controllers.interface import Actuation
+from worlds import ActorSpec, build_world
+
+
+def _drive_until_collision(world, actuation=None, limit_s=10.0):
+    actuation = actuation or Actuation(0.0, 0.0)
+    for _ in range(int(limit_s / world.dt)):
+        world.step(actuation)
+        if world.collision is not None:
+            return world.collision
+    return None
+
+
+def test_crash_into_stationary_car_measures_ego_speed():
+    w = build_world("straight", actors=[ActorSpec("car", [(0.0, 40.0, 0.0)], target=True, actor_id=5)],
+                    ego_speed=12.0, render_size=None)
+    c = _drive_until_collision(w)
+    assert c is not None and c.actor_id == 5 and c.actor_kind == "car"
+    assert c.impact_speed == pytest.approx(12.0, rel=0.1)
+    # Contact where the ego's front bumper (3.65 m ahead of the rear axle) meets the car's rear.
+    assert c.position[0] == pytest.approx(40.0 - 2.3, abs=0.2)
+
+
+def test_head_on_crash_closing_speed():
+    # Oncoming car in the ego lane at 8 m/s, ego at 10 m/s: closing speed 18 m/s.
+    spec = ActorSpec("car", [(0.0, 80.0, 0.0), (10.0, 0.0, 0.0)])
+    w = build_world("straight", actors=[spec], ego_speed=10.0, render_size=None)
+    c = _drive_until_collision(w)
+    assert c is not None
+    assert c.impact_speed == pytest.approx(18.0, rel=0.1)
+    assert c.actor_velocity == pytest.approx([-8.0, 0.0])
+
+
+def test_side_crash_with_crossing_pedestrian():
+    # Pedestrian crossing right to left at 1.5 m/s reaches the ego lane as the ego arrives.
+    spec = ActorSpec("pedestrian", [(0.0, 30.0, -6.0), (4.0, 30.0, 0.0)])
+    w = build_world("straight", actors=[spec], ego_speed=7.5, render_size=None)
+    c = _drive_until_collision(w)
+    assert c is not None and c.actor_kind == "pedestrian"
+    assert c.impact_speed == pytest.approx((7.5 ** 2 + 1.5 ** 2) ** 0.5, rel=0.1)
+
+
+def test_no_collision_with_traffic_in_other_lane():
+    spec = ActorSpec("truck", [(0.0, 60.0, 3.5), (10.0, -40.0, 3.5)])
+    w = build_world("straight", actors=[spec], ego_speed=10.0, render_size=None)
+    assert _drive_until_collision(w, limit_s=6.0) is None
+
+
+def test_offroad_detection():
+    w = build_world("straight", ego_speed=10.0, render_size=None)
+    assert not w.is_offroad()
+    st = w.ego_state()
+    from controllers.interface import VehicleState
+    w.place_ego(VehicleState(st.x + 5, -4.9, 0.0, 10.0))  # right side beyond the kerb at y = -5.25
+    assert w.is_offroad()
+    w.place_ego(VehicleState(st.x + 5, -4.0, 0.0, 10.0))  # in the outer lane, 0.3 m inside the edge
+    assert not w.is_offroad()

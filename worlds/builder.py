@@ -1,0 +1,105 @@
+"""Assembles a world's MJCF XML: ground, road meshes, the ego car with its cameras, actors.
+
+Generated programmatically per world; nothing is read from disk.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from worlds.layouts import WorldLayout
+from worlds.surfaces import Surfaces
+from worlds.vehicle import (
+    BIT_EGO,
+    BIT_GROUND,
+    VehicleParams,
+    car_actuators_xml,
+    car_body_xml,
+    car_contact_xml,
+)
+
+TIMESTEP = 0.002  # s (500 Hz, DESIGN.md)
+# Rendering grid of the ground plane, m. MuJoCo draws a plane as a grid of quads of this
+# size: 1 m made a 440 x 380 m ground ~170k quads and doubled the render time.
+PLANE_GRID = 100.0
+
+# name -> (rgba, texture or None). Textures are procedural (MuJoCo builtins), so nothing
+# large lives in the repository.
+MATERIALS = {
+    "asphalt": ('<material name="asphalt" texture="asphalt_tex" texrepeat="1 1" rgba="1 1 1 1" '
+                'specular="0.1" shininess="0.1" reflectance="0"/>'),
+    "paint": '<material name="paint" rgba="0.93 0.93 0.90 1" specular="0.2"/>',
+    "pavement": ('<material name="pavement" texture="pavement_tex" texrepeat="1 1" rgba="1 1 1 1" '
+                 'specular="0.05"/>'),
+    "kerb": '<material name="kerb" rgba="0.78 0.76 0.72 1" specular="0.1"/>',
+}
+
+ASSETS = """
+<texture name="grass_tex" type="2d" builtin="checker" rgb1="0.30 0.42 0.20" rgb2="0.34 0.46 0.22"
+         width="256" height="256" mark="random" random="0.15" markrgb="0.22 0.32 0.14"/>
+<texture name="asphalt_tex" type="2d" builtin="flat" rgb1="0.26 0.26 0.27" width="256" height="256"
+         mark="random" random="0.25" markrgb="0.36 0.36 0.37"/>
+<texture name="pavement_tex" type="2d" builtin="checker" rgb1="0.60 0.58 0.55" rgb2="0.55 0.53 0.50"
+         width="128" height="128" mark="edge" markrgb="0.45 0.44 0.42"/>
+<material name="grass" texture="grass_tex" texrepeat="80 80" texuniform="false" specular="0" reflectance="0"/>
+<material name="ego_paint" rgba="0.15 0.30 0.65 1" specular="0.4"/>
+<material name="glass" rgba="0.12 0.14 0.18 1" specular="0.6"/>
+<material name="tyre" rgba="0.05 0.05 0.05 1"/>
+<material name="rim" rgba="0.6 0.6 0.62 1"/>
+"""
+
+# uv scale per material: texture repeats every 1 / scale m.
+UV_SCALE = {"asphalt": 0.125, "pavement": 0.5, "paint": 1.0, "kerb": 1.0}
+
+
+def _mesh_xml(surfaces: Surfaces) -> tuple[str, str]:
+    """(asset xml, worldbody xml): one visual mesh per material."""
+    assets, geoms = [], []
+    for mat in sorted(surfaces.quads):
+        if not surfaces.quads[mat]:
+            continue
+        verts, faces, uv = surfaces.mesh_arrays(mat, UV_SCALE.get(mat, 1.0))
+        v = " ".join(f"{x:.3f}" for x in verts.ravel())
+        f = " ".join(str(i) for i in faces.ravel())
+        t = " ".join(f"{x:.4f}" for x in uv.ravel())
+        assets.append(f'<mesh name="{mat}_mesh" vertex="{v}" face="{f}" texcoord="{t}" inertia="shell"/>')
+        geoms.append(f'<geom name="{mat}_surface" type="mesh" mesh="{mat}_mesh" material="{mat}" '
+                     f'contype="0" conaffinity="0" group="0" mass="0"/>')
+    return "".join(assets), "".join(geoms)
+
+
+def build_mjcf(layout: WorldLayout, params: VehicleParams, ego_pos: tuple[float, float, float],
+               camera_xml: str = "", actor_bodies: str = "", actor_assets: str = "",
+               render_size: tuple[int, int] | None = None, visuals: bool = True) -> str:
+    """The MJCF of a world. render_size (W, H) sizes the offscreen buffer; visuals=False
+    leaves out the road meshes (physics-only worlds compile faster)."""
+    x0, y0, x1, y1 = layout.bounds
+    cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
+    hx, hy = (x1 - x0) / 2, (y1 - y0) / 2
+    mesh_assets, mesh_geoms = _mesh_xml(layout.surfaces) if visuals else ("", "")
+    w, h = render_size if render_size else (640, 480)
+    reps = np.maximum(1, np.round(np.array([hx, hy]) / 2.5)).astype(int)
+    return f"""<mujoco model="world_{layout.name}">
+<compiler angle="radian" autolimits="true"/>
+<statistic extent="100" center="0 0 0"/>
+<option timestep="{TIMESTEP}" integrator="implicitfast" cone="pyramidal"/>
+<!-- znear and zfar are fractions of the extent (100 m): clip 0.2 m .. 500 m -->
+<visual>
+  <global offwidth="{max(w, 64)}" offheight="{max(h, 64)}"/>
+  <quality offsamples="0" shadowsize="0"/>
+  <headlight ambient="0.45 0.45 0.45" diffuse="0.5 0.5 0.5" specular="0.1 0.1 0.1"/>
+  <map znear="0.002" zfar="5"/>
+</visual>
+<asset>{ASSETS}{"".join(MATERIALS.values())}{mesh_assets}{actor_assets}</asset>
+<worldbody>
+  <light name="sun" directional="true" castshadow="false" pos="0 0 100" dir="0.3 0.2 -1"
+         diffuse="0.5 0.5 0.5" specular="0.1 0.1 0.1"/>
+  <geom name="ground" type="plane" pos="{cx} {cy} 0" size="{hx} {hy} {PLANE_GRID}" material="grass"
+        contype="{BIT_GROUND}" conaffinity="{BIT_EGO}" condim="3" friction="1.0 0.005 0.0001"/>
+  {mesh_geoms}
+  {car_body_xml(params, ego_pos, camera_xml)}
+  {actor_bodies}
+</worldbody>
+<contact>{car_contact_xml()}</contact>
+<actuator>{car_actuators_xml(params)}</actuator>
+</mujoco>""".replace("texrepeat=\"80 80\"", f'texrepeat="{reps[0]} {reps[1]}"')

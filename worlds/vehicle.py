@@ -1,0 +1,333 @@
+"""The physical ego car: its MJCF, its actuation (steering / acceleration requests to
+actuator commands) and its state readout at the rear-axle centre.
+
+The chassis body frame is the ego frame: origin at the rear-axle centre on the ground,
+x forward, y left, z up, so the free joint's position is the rear-axle pose.
+
+Wheels are spheres for contact (a cylinder's rim edges make it bounce and chatter on a
+plane) with a visual cylinder; each spins on a hinge, the front ones hang from a steering
+knuckle on a vertical hinge driven by a position actuator. Drive torque is a motor on each
+wheel (all-wheel drive, power-limited); the brake is a velocity actuator towards zero
+wheel speed whose gain and force range are set every step (a Coulomb-like brake that the
+implicit integrator keeps stable and that holds the car at standstill).
+Collision bits keep the car's own geoms from touching each other (and <exclude> says so too).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from controllers.interface import Actuation, VehicleState
+
+# Collision bit masks (contype / conaffinity): the ground touches the ego only, actors
+# touch the ego only, the ego's parts never touch each other.
+BIT_GROUND, BIT_EGO, BIT_ACTOR = 1, 2, 4
+GRAVITY = 9.81
+
+
+@dataclass(frozen=True)
+class VehicleParams:
+    """A mid-size saloon. Lengths m, masses kg, inertias kg m^2, torques N m, power W."""
+
+    mass: float = 1500.0              # total, wheels included
+    length: float = 4.5
+    width: float = 1.85
+    height: float = 1.5
+    wheelbase: float = 2.7
+    track: float = 1.6
+    rear_overhang: float = 0.85       # rear bumper behind the rear axle
+    cog_to_rear: float = 1.55         # CoM ahead of the rear axle (about 57 % front load)
+    cog_height: float = 0.55
+    yaw_inertia: float = 2600.0       # Izz of the whole car
+    pitch_inertia: float = 2500.0
+    roll_inertia: float = 600.0
+    wheel_radius: float = 0.33
+    wheel_mass: float = 20.0
+    knuckle_mass: float = 5.0
+    wheel_width: float = 0.22
+    tyre_friction: float = 1.0        # dry asphalt
+    max_steer: float = 0.6            # bicycle-equivalent front road-wheel angle, rad
+    max_steer_rate: float = 0.8       # rad/s (about 690 deg/s at the steering wheel, ratio 15)
+    steer_kp: float = 8000.0          # N m / rad, knuckle position servo
+    steer_kv: float = 300.0           # N m s / rad
+    max_power: float = 110e3          # W, drive
+    max_drive_accel: float = 4.0      # m/s^2, request clip
+    max_brake_decel: float = 10.0     # m/s^2, request clip (full braking)
+    brake_front_share: float = 0.7
+    brake_kv: float = 3000.0          # N m s / rad, the brake's slope near zero wheel speed
+    drag_area: float = 0.66           # Cd * A, m^2 (0.3 * 2.2)
+    air_density: float = 1.2          # kg/m^3
+    rolling_coeff: float = 0.012      # rolling resistance / weight
+
+    @property
+    def chassis_mass(self) -> float:
+        return self.mass - 4 * self.wheel_mass - 2 * self.knuckle_mass
+
+    @property
+    def wheel_spin_inertia(self) -> float:
+        return 0.5 * self.wheel_mass * self.wheel_radius ** 2
+
+    @property
+    def effective_mass(self) -> float:
+        """Mass plus the wheels' rotational inertia seen at the contact, kg."""
+        return self.mass + 4 * self.wheel_spin_inertia / self.wheel_radius ** 2
+
+
+WHEELS = ("fl", "fr", "rl", "rr")
+
+
+def ackermann(delta: float, p: VehicleParams) -> tuple[float, float]:
+    """Left and right road-wheel angles, rad, for a bicycle-equivalent angle delta (rad)."""
+    t = math.tan(delta)
+    half = p.track / 2
+    left = math.atan(p.wheelbase * t / (p.wheelbase - half * t))
+    right = math.atan(p.wheelbase * t / (p.wheelbase + half * t))
+    return left, right
+
+
+def bicycle_angle(left: float, right: float, p: VehicleParams) -> float:
+    """The bicycle-equivalent angle, rad, from the two road-wheel angles (mean of both inverses)."""
+    half = p.track / 2
+    tl, tr = math.tan(left), math.tan(right)
+    dl = math.atan(p.wheelbase * tl / (p.wheelbase + half * tl))
+    dr = math.atan(p.wheelbase * tr / (p.wheelbase - half * tr))
+    return 0.5 * (dl + dr)
+
+
+def car_body_xml(p: VehicleParams, pos: tuple[float, float, float] = (0.0, 0.0, 0.0),
+                 extra: str = "", name: str = "ego") -> str:
+    """The <body> of the car with free joint, chassis, wheels and `extra` (cameras) inside."""
+    r = p.wheel_radius
+    cx = p.length / 2 - p.rear_overhang          # chassis box centre, ahead of the rear axle
+    body_z0, body_z1 = 0.30, 1.0                 # lower body from sill to belt line, m
+    cabin_z1 = p.height
+    cg = (p.cog_to_rear, 0.0, p.cog_height)
+    half = p.track / 2
+    col = f'contype="{BIT_EGO}" conaffinity="{BIT_GROUND}"'
+    vis = 'contype="0" conaffinity="0" group="1" mass="0"'
+    wheels = []
+    for w in WHEELS:
+        x = p.wheelbase if w[0] == "f" else 0.0
+        y = half if w[1] == "l" else -half
+        wheel = (
+            f'<body name="{name}_wheel_{w}" pos="0 0 0">'
+            f'<joint name="{name}_spin_{w}" type="hinge" axis="0 1 0" damping="0.01"/>'
+            f'<inertial pos="0 0 0" mass="{p.wheel_mass}" diaginertia="{0.6 * p.wheel_spin_inertia:.4f} '
+            f'{p.wheel_spin_inertia:.4f} {0.6 * p.wheel_spin_inertia:.4f}"/>'
+            f'<geom name="{name}_tyre_{w}" type="sphere" size="{r}" {col} condim="3" '
+            f'friction="{p.tyre_friction} 0.005 0.0001" rgba="0 0 0 0" group="3"/>'
+            f'<geom type="cylinder" size="{r} {p.wheel_width / 2}" euler="1.5708 0 0" {vis} material="tyre"/>'
+            f'<geom type="box" size="{r * 0.55} {p.wheel_width / 2 + 0.005} 0.04" {vis} material="rim"/>'
+            f'</body>')
+        if w[0] == "f":
+            wheels.append(
+                f'<body name="{name}_knuckle_{w}" pos="{x} {y} {r}">'
+                f'<joint name="{name}_steer_{w}" type="hinge" axis="0 0 1" range="-0.75 0.75" damping="20"/>'
+                f'<inertial pos="0 0 0" mass="{p.knuckle_mass}" diaginertia="0.1 0.1 0.1"/>'
+                f'{wheel}</body>')
+        else:
+            wheels.append(wheel.replace('pos="0 0 0">', f'pos="{x} {y} {r}">', 1))
+    cabin_len = 0.55 * p.length
+    return (
+        f'<body name="{name}" pos="{pos[0]} {pos[1]} {pos[2]}">'
+        f'<freejoint name="{name}_root"/>'
+        f'<inertial pos="{cg[0]} {cg[1]} {cg[2]}" mass="{p.chassis_mass}" '
+        f'diaginertia="{p.roll_inertia} {p.pitch_inertia} {p.yaw_inertia}"/>'
+        f'<geom name="{name}_body" type="box" pos="{cx} 0 {(body_z0 + body_z1) / 2}" '
+        f'size="{p.length / 2} {p.width / 2} {(body_z1 - body_z0) / 2}" {col} mass="0" material="ego_paint"/>'
+        f'<geom name="{name}_cabin" type="box" pos="{cx - 0.1 * p.length} 0 {(body_z1 + cabin_z1) / 2}" '
+        f'size="{cabin_len / 2} {p.width / 2 - 0.08} {(cabin_z1 - body_z1) / 2}" {col} mass="0" '
+        f'material="glass"/>'
+        f'{"".join(wheels)}{extra}</body>')
+
+
+def car_actuators_xml(p: VehicleParams, name: str = "ego") -> str:
+    """Steering servos, wheel motors and wheel brakes."""
+    parts = []
+    for w in ("fl", "fr"):
+        parts.append(f'<position name="{name}_steer_{w}" joint="{name}_steer_{w}" kp="{p.steer_kp}" '
+                     f'kv="{p.steer_kv}" ctrlrange="-0.75 0.75" ctrllimited="true"/>')
+    for w in WHEELS:
+        parts.append(f'<motor name="{name}_drive_{w}" joint="{name}_spin_{w}" gear="1" ctrllimited="false"/>')
+    for w in WHEELS:
+        # force = kv * (ctrl - qvel) with ctrl = 0: gain and force range are set per step.
+        parts.append(f'<general name="{name}_brake_{w}" joint="{name}_spin_{w}" gainprm="0" '
+                     f'biastype="affine" biasprm="0 0 0" '
+                     f'forcelimited="true" forcerange="-1 1"/>')
+    return "".join(parts)
+
+
+def car_contact_xml(name: str = "ego") -> str:
+    """Exclusions between the chassis and its wheel bodies (belt and braces over the bit masks)."""
+    parts = []
+    for w in WHEELS:
+        parts.append(f'<exclude body1="{name}" body2="{name}_wheel_{w}"/>')
+        if w[0] == "f":
+            parts.append(f'<exclude body1="{name}" body2="{name}_knuckle_{w}"/>')
+    return "".join(parts)
+
+
+class Car:
+    """Binds a car in a compiled model: applies actuations, reads the state.
+
+    Steering requests pass a rate limiter (max_steer_rate) then Ackermann geometry; an
+    acceleration request becomes feed-forward wheel torques: m_eff * a plus the drag and
+    rolling resistance the car is known to feel, split over four wheels when driving
+    (capped by max_power / v), or brake torques split front/rear when braking.
+    """
+
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, params: VehicleParams, name: str = "ego"):
+        self.m, self.d, self.p, self.name = model, data, params, name
+        self.body_id = model.body(name).id
+        jid = model.joint(f"{name}_root").id
+        self.qpos_adr = int(model.jnt_qposadr[jid])
+        self.qvel_adr = int(model.jnt_dofadr[jid])
+        self.steer_qpos = [int(model.jnt_qposadr[model.joint(f"{name}_steer_{w}").id]) for w in ("fl", "fr")]
+        self.steer_qvel = [int(model.jnt_dofadr[model.joint(f"{name}_steer_{w}").id]) for w in ("fl", "fr")]
+        self.spin_qpos = [int(model.jnt_qposadr[model.joint(f"{name}_spin_{w}").id]) for w in WHEELS]
+        self.spin_qvel = [int(model.jnt_dofadr[model.joint(f"{name}_spin_{w}").id]) for w in WHEELS]
+        self.act_steer = [model.actuator(f"{name}_steer_{w}").id for w in ("fl", "fr")]
+        self.act_drive = np.array([model.actuator(f"{name}_drive_{w}").id for w in WHEELS])
+        self.act_brake = np.array([model.actuator(f"{name}_brake_{w}").id for w in WHEELS])
+        self.steer_cmd = 0.0       # rate-limited bicycle angle, rad
+        self.ax_filtered = 0.0     # m/s^2
+        self._prev_v = np.zeros(2)
+        self.last_drive_torque = (0.0, 0.0, 0.0, 0.0)  # N m per wheel fl, fr, rl, rr
+        self.last_brake_torque = (0.0, 0.0, 0.0, 0.0)
+
+    # --- state ----------------------------------------------------------------------
+    def pose(self) -> tuple[float, float, float]:
+        q = self.d.qpos
+        a = self.qpos_adr
+        w, x, y, z = q[a + 3:a + 7]
+        yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+        return float(q[a]), float(q[a + 1]), yaw
+
+    def velocity_world(self) -> np.ndarray:
+        """(2,) planar velocity of the rear-axle centre, m/s, world frame."""
+        return np.array(self.d.qvel[self.qvel_adr:self.qvel_adr + 2])
+
+    def yaw_rate(self) -> float:
+        """rad/s about the world z axis (free-joint angular velocity is in the body frame)."""
+        R = self.d.xmat[self.body_id].reshape(3, 3)
+        w_local = self.d.qvel[self.qvel_adr + 3:self.qvel_adr + 6]
+        return float((R @ w_local)[2])
+
+    def steering(self) -> float:
+        q = self.d.qpos
+        return bicycle_angle(float(q[self.steer_qpos[0]]), float(q[self.steer_qpos[1]]), self.p)
+
+    def wheel_speeds(self) -> np.ndarray:
+        """(4,) wheel spin rates fl, fr, rl, rr, rad/s."""
+        return np.array([self.d.qvel[i] for i in self.spin_qvel])
+
+    def state(self) -> VehicleState:
+        x, y, yaw = self.pose()
+        v = self.velocity_world()
+        c, s = math.cos(yaw), math.sin(yaw)
+        return VehicleState(x=x, y=y, yaw=yaw, vx=float(c * v[0] + s * v[1]), vy=float(-s * v[0] + c * v[1]),
+                            yaw_rate=self.yaw_rate(), ax=float(self.ax_filtered), steering=self.steering(),
+                            t=float(self.d.time))
+
+    # --- reset ----------------------------------------------------------------------
+    def place(self, state: VehicleState) -> None:
+        """Put the car at a state: pose, body velocity, yaw rate, steering, rolling wheels."""
+        a, v = self.qpos_adr, self.qvel_adr
+        self.d.qpos[a:a + 3] = (state.x, state.y, 0.0)  # tyres touching; they settle 0.2 mm
+        self.d.qpos[a + 3:a + 7] = (math.cos(state.yaw / 2), 0.0, 0.0, math.sin(state.yaw / 2))
+        self.d.qvel[v:v + 6] = 0.0
+        vw = state.velocity_world
+        self.d.qvel[v:v + 2] = vw
+        self.d.qvel[v + 5] = state.yaw_rate  # body z == world z on flat ground
+        left, right = ackermann(state.steering, self.p)
+        for i, ang in zip(self.steer_qpos, (left, right), strict=True):
+            self.d.qpos[i] = ang
+        for i in self.steer_qvel:
+            self.d.qvel[i] = 0.0
+        for i in self.spin_qvel:
+            self.d.qvel[i] = state.vx / self.p.wheel_radius
+        self.steer_cmd = float(np.clip(state.steering, -self.p.max_steer, self.p.max_steer))
+        self.ax_filtered = state.ax
+        self._prev_v = np.array(vw, dtype=float)
+        self.m.actuator_gainprm[self.act_brake, 0] = 0.0
+        self.m.actuator_biasprm[self.act_brake, 2] = 0.0
+        self.m.actuator_forcerange[self.act_brake] = 0.0
+        self.last_brake_torque = (0.0, 0.0, 0.0, 0.0)
+        self.last_drive_torque = (0.0, 0.0, 0.0, 0.0)
+        self.d.ctrl[:] = 0.0
+        for i, ang in zip(self.act_steer, (left, right), strict=True):
+            self.d.ctrl[i] = ang
+
+    # --- actuation ------------------------------------------------------------------
+    def apply(self, actuation: Actuation, dt: float) -> None:
+        """Turn a request into actuator commands for the next physics step of dt s.
+        Scalar math on purpose: this runs every 2 ms step."""
+        p = self.p
+        req = min(max(float(actuation.steering), -p.max_steer), p.max_steer)
+        step = p.max_steer_rate * dt
+        self.steer_cmd += min(max(req - self.steer_cmd, -step), step)
+        left, right = ackermann(self.steer_cmd, p)
+        ctrl = self.d.ctrl
+        ctrl[self.act_steer[0]] = left
+        ctrl[self.act_steer[1]] = right
+
+        accel = min(max(float(actuation.acceleration), -p.max_brake_decel), p.max_drive_accel)
+        v_long = self.longitudinal_speed()
+        force = p.effective_mass * accel + self.resistance(v_long)  # N at the contact patches, forward +
+        r = p.wheel_radius
+        if force >= 0.0:
+            force = min(force, p.max_power / max(abs(v_long), 1.0))
+            drive = (force * r / 4,) * 4
+            brake = (0.0, 0.0, 0.0, 0.0)
+        else:
+            total = -force * r
+            front = p.brake_front_share * total / 2
+            rear = (1 - p.brake_front_share) * total / 2
+            drive = (0.0, 0.0, 0.0, 0.0)
+            brake = (front, front, rear, rear)
+        for i, tq in zip(self.act_drive, drive, strict=True):
+            ctrl[i] = tq
+        if brake != self.last_brake_torque:  # model writes only when the brake changes
+            kv = p.brake_kv if brake[0] > 0.0 else 0.0
+            for i, tq in zip(self.act_brake, brake, strict=True):
+                self.m.actuator_gainprm[i, 0] = kv
+                self.m.actuator_biasprm[i, 2] = -kv
+                self.m.actuator_forcerange[i, 0] = -tq
+                self.m.actuator_forcerange[i, 1] = tq
+        self.last_drive_torque, self.last_brake_torque = drive, brake
+
+    def longitudinal_speed(self) -> float:
+        """Speed of the rear-axle centre along the heading, m/s."""
+        _, _, yaw = self.pose()
+        v = self.d.qvel
+        a = self.qvel_adr
+        return math.cos(yaw) * float(v[a]) + math.sin(yaw) * float(v[a + 1])
+
+    def resistance(self, v_long: float) -> float:
+        """Aerodynamic drag plus rolling resistance, N, opposing the motion (smooth at 0)."""
+        p = self.p
+        roll = p.rolling_coeff * p.mass * GRAVITY * math.tanh(v_long / 0.5)
+        drag = 0.5 * p.air_density * p.drag_area * v_long * abs(v_long)
+        return roll + drag
+
+    def apply_resistance_forces(self) -> None:
+        """Drag and rolling resistance as an external force on the chassis (the plane has none)."""
+        _, _, yaw = self.pose()
+        f = -self.resistance(self.longitudinal_speed())
+        xf = self.d.xfrc_applied[self.body_id]
+        xf[0] = f * math.cos(yaw)
+        xf[1] = f * math.sin(yaw)
+
+    def after_step(self, dt: float) -> None:
+        """Update the filtered longitudinal acceleration (time constant 50 ms)."""
+        v = self.velocity_world()
+        a_world = (v - self._prev_v) / dt
+        self._prev_v = v
+        _, _, yaw = self.pose()
+        a_long = math.cos(yaw) * a_world[0] + math.sin(yaw) * a_world[1]
+        alpha = dt / (0.05 + dt)
+        self.ax_filtered += alpha * (a_long - self.ax_filtered)

@@ -1,0 +1,363 @@
+"""A running world: the MuJoCo model of a layout with the ego car, its actors and cameras.
+
+`build_world` validates everything (world name, route, actor specs, waypoints inside the
+ground area) before it compiles anything, so bad input raises WorldError and nothing
+half-built exists. `World.step` advances one physics step (2 ms).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from bridgead.interface import GroundTruth
+from controllers.interface import Actuation, VehicleState
+from worlds.actors import ACTOR_MATERIALS, ActorSpec, ActorTrack, actor_body_xml
+from worlds.builder import TIMESTEP, build_mjcf
+from worlds.cameras import calibration as rig_calibration
+from worlds.cameras import camera_xml
+from worlds.collision import Collision, ContactMonitor
+from worlds.errors import PhysicsDivergence, WorldError
+from worlds.geometry import Path
+from worlds.layouts import LAYOUTS, WorldLayout
+from worlds.vehicle import Car, VehicleParams
+
+WORLD_NAMES: tuple[str, ...] = tuple(LAYOUTS)
+DEFAULT_RENDER_SIZE = (704, 256)
+ACTOR_TABLE_DT = 0.005  # s between precomputed actor poses (linear in between)
+MAP_RANGE = (60.0, 40.0)  # ground-truth map crop in the ego frame: |x| <= 60 m, |y| <= 40 m
+
+_UNSTABLE = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS,
+             mujoco.mjtWarning.mjWARN_BADQVEL)
+
+
+@dataclass(frozen=True)
+class ActorState:
+    """One actor now: box centre (x, y, z) world m, yaw rad, world velocity (vx, vy) m/s, size m."""
+
+    actor_id: int
+    kind: str
+    target: bool
+    x: float
+    y: float
+    z: float
+    yaw: float
+    vx: float
+    vy: float
+    length: float
+    width: float
+    height: float
+
+
+def _layout(name: str) -> WorldLayout:
+    if name not in LAYOUTS:
+        raise WorldError(f"unknown world {name!r}; known worlds: {', '.join(WORLD_NAMES)}")
+    return LAYOUTS[name]()
+
+
+def validate_actors(layout: WorldLayout, actors: list[ActorSpec]) -> list[ActorSpec]:
+    """Check every spec and waypoint; assign missing ids (1, 2, ...). Raises WorldError."""
+    out: list[ActorSpec] = []
+    used: set[int] = set()
+    for i, spec in enumerate(actors):
+        if not isinstance(spec, ActorSpec):
+            raise WorldError(f"actor {i}: expected an ActorSpec, got {type(spec).__name__}")
+        spec.validate(i)
+        for j, (t, s, l) in enumerate(spec.waypoints):
+            xy = layout.reference_line.position(float(s), float(l))
+            if not layout.inside(xy):
+                x0, y0, x1, y1 = layout.bounds
+                raise WorldError(
+                    f"actor {i} ({spec.kind}): waypoint {j} [t={t}, s={s}, l={l}] maps to world "
+                    f"({xy[0]:.1f}, {xy[1]:.1f}) m, outside the ground area of world {layout.name!r} "
+                    f"(x {x0:.0f}..{x1:.0f}, y {y0:.0f}..{y1:.0f})")
+        if spec.actor_id is not None:
+            if spec.actor_id in used:
+                raise WorldError(f"actor {i}: duplicate actor_id {spec.actor_id}")
+            used.add(int(spec.actor_id))
+    next_id = 1
+    for spec in actors:
+        if spec.actor_id is None:
+            while next_id in used:
+                next_id += 1
+            spec = ActorSpec(spec.kind, list(spec.waypoints), spec.yaw, spec.target, next_id,
+                             dict(spec.extra))
+            used.add(next_id)
+        out.append(spec)
+    return out
+
+
+def build_world(name: str, route: str | None = None, actors: list[ActorSpec] | tuple = (),
+                ego_speed: float = 0.0, render_size: tuple[int, int] | None = DEFAULT_RENDER_SIZE,
+                vehicle: VehicleParams | None = None) -> World:
+    """Build a world by name (see WORLD_NAMES) with the ego on `route` (default: the
+    world's default route) at `ego_speed` m/s, scripted actors and, unless render_size
+    (W, H) is None, the six-camera rig. Raises WorldError naming any problem."""
+    layout = _layout(name)
+    route_name = layout.default_route if route is None else route
+    if route_name not in layout.routes:
+        raise WorldError(f"world {name!r} has no route {route_name!r}; routes: {', '.join(layout.routes)}")
+    if not (isinstance(ego_speed, (int, float)) and math.isfinite(ego_speed) and 0.0 <= ego_speed <= 60.0):
+        raise WorldError(f"ego_speed must be a number in [0, 60] m/s, got {ego_speed!r}")
+    if render_size is not None:
+        try:
+            w, h = (int(v) for v in render_size)
+        except (TypeError, ValueError):
+            raise WorldError(f"render_size must be (width, height) or None, got {render_size!r}") from None
+        if not (16 <= w <= 4096 and 16 <= h <= 4096):
+            raise WorldError(f"render_size {render_size} out of range (16..4096 pixels each)")
+        render_size = (w, h)
+    specs = validate_actors(layout, list(actors))
+    return World(layout, route_name, specs, float(ego_speed), render_size, vehicle or VehicleParams())
+
+
+class World:
+    """See docs/internal_apis.md ("worlds"). Times s, lengths m, angles rad."""
+
+    def __init__(self, layout: WorldLayout, route_name: str, actors: list[ActorSpec], ego_speed: float,
+                 render_size: tuple[int, int] | None, params: VehicleParams):
+        self.layout = layout
+        self.name = layout.name
+        self.route_name = route_name
+        self.route: Path = layout.routes[route_name]
+        self.reference_line: Path = layout.reference_line
+        self.map = layout.map
+        self.ego_speed = ego_speed
+        self.render_size = render_size
+        self.params = params
+        self.specs = actors
+        self.tracks = [ActorTrack(spec, layout.reference_line) for spec in actors]
+        bodies = "".join(actor_body_xml(i, spec.kind, tr.position(0.0), tr.yaw(0.0))
+                         for i, (spec, tr) in enumerate(zip(actors, self.tracks, strict=True)))
+        cams = camera_xml(*render_size) if render_size else ""
+        xml = build_mjcf(layout, params, (0.0, 0.0, 0.0), camera_xml=cams, actor_bodies=bodies,
+                         actor_assets=ACTOR_MATERIALS if actors else "", render_size=self._buffer_size(),
+                         visuals=render_size is not None)
+        self.xml = xml
+        self.model = mujoco.MjModel.from_xml_string(xml)
+        self.data = mujoco.MjData(self.model)
+        self.car = Car(self.model, self.data, params)
+        self._mocap = np.array([int(self.model.body_mocapid[self.model.body(f"actor{i}").id])
+                                for i in range(len(actors))], dtype=int)
+        self.contacts = ContactMonitor(self.model, actors)
+        self._build_pose_table()
+        self.collision: Collision | None = None
+        self._renderer = None
+        self.dt = float(self.model.opt.timestep)
+        assert abs(self.dt - TIMESTEP) < 1e-12
+        self.reset()
+
+    def _buffer_size(self) -> tuple[int, int] | None:
+        if self.render_size is None:
+            return None
+        w, h = self.render_size
+        return w, h * 6  # the renderer stacks six viewports in one offscreen buffer
+
+    # --- time -----------------------------------------------------------------------
+    @property
+    def time(self) -> float:
+        return float(self.data.time)
+
+    def reset(self) -> VehicleState:
+        """Ego at s = 0, l = 0 of its route heading along it at ego_speed; actors at t = 0."""
+        p0 = self.route.position(0.0, 0.0)
+        start = VehicleState(x=float(p0[0]), y=float(p0[1]), yaw=self.route.heading_at(0.0),
+                             vx=self.ego_speed)
+        return self.place_ego(start)
+
+    def place_ego(self, state: VehicleState) -> VehicleState:
+        """Reset the simulation with the ego at `state` (its t becomes the world time)."""
+        mujoco.mj_resetData(self.model, self.data)
+        self.data.time = float(state.t)
+        self.car.place(state)
+        self._move_actors(self.data.time)
+        mujoco.mj_forward(self.model, self.data)
+        self.collision = None
+        self._prev_ego_v = self.car.velocity_world()
+        return self.car.state()
+
+    def _build_pose_table(self) -> None:
+        """Sample every actor's motion every ACTOR_TABLE_DT s up to its last waypoint (held
+        after): per step the mocap poses are then one vectorised interpolation."""
+        t_end = max([float(tr.t[-1]) for tr in self.tracks] + [0.0]) + ACTOR_TABLE_DT
+        self._table_t = np.arange(0.0, t_end + ACTOR_TABLE_DT, ACTOR_TABLE_DT)
+        if self.tracks:
+            self._table = np.stack([tr.pose_table(self._table_t) for tr in self.tracks])  # (N, T, 3)
+
+    def _move_actors(self, t: float) -> None:
+        if not self.tracks:
+            return
+        k = min(max(t / ACTOR_TABLE_DT, 0.0), len(self._table_t) - 1.000001)
+        i = int(k)
+        f = k - i
+        pose = self._table[:, i] * (1.0 - f) + self._table[:, i + 1] * f  # (N, 3)
+        self.data.mocap_pos[self._mocap, 0] = pose[:, 0]
+        self.data.mocap_pos[self._mocap, 1] = pose[:, 1]
+        half = pose[:, 2] / 2
+        self.data.mocap_quat[self._mocap, 0] = np.cos(half)
+        self.data.mocap_quat[self._mocap, 3] = np.sin(half)
+
+    def step(self, actuation: Actuation) -> VehicleState:
+        """One physics step of dt holding `actuation`. Raises PhysicsDivergence on instability."""
+        t = self.data.time
+        self.car.apply(actuation, self.dt)
+        self.car.apply_resistance_forces()
+        v_before = self.car.velocity_world()
+        mujoco.mj_step(self.model, self.data)  # contacts use the actors' poses at t
+        self._check_divergence()
+        self._move_actors(self.data.time)      # actors (and the next step's contacts) at the new time
+        self.car.after_step(self.dt)
+        if self.collision is None and self.data.ncon:
+            hit = self.contacts.first_ego_actor_contact(self.data)
+            if hit is not None:
+                idx, pos = hit
+                tr = self.tracks[idx]
+                v_act = tr.velocity(t)
+                self.collision = Collision(time=float(t), actor_id=int(tr.spec.actor_id),
+                                           actor_kind=tr.spec.kind,
+                                           impact_speed=float(np.linalg.norm(v_before - v_act)),
+                                           ego_velocity=v_before, actor_velocity=v_act, position=pos)
+        return self.car.state()
+
+    def run(self, actuation: Actuation, duration: float) -> VehicleState:
+        """Step for `duration` s (a whole number of physics steps) holding `actuation`."""
+        n = int(round(duration / self.dt))
+        state = self.car.state()
+        for _ in range(n):
+            state = self.step(actuation)
+        return state
+
+    def _check_divergence(self) -> None:
+        d = self.data
+        for w in _UNSTABLE:
+            if d.warning[w].number > 0:
+                raise PhysicsDivergence(
+                    f"MuJoCo reported {mujoco.mjtWarning(w).name} at t = {d.time:.3f} s "
+                    f"in world {self.name!r}")
+        if not (math.isfinite(float(d.qpos.sum())) and math.isfinite(float(d.qvel.sum()))):  # NaN propagates
+            raise PhysicsDivergence(f"non-finite state at t = {d.time:.3f} s in world {self.name!r}")
+        if abs(d.qvel[self.car.qvel_adr]) > 200.0 or abs(d.qvel[self.car.qvel_adr + 1]) > 200.0:
+            raise PhysicsDivergence(f"ego speed above 200 m/s at t = {d.time:.3f} s: the simulation blew up")
+
+    # --- ego ------------------------------------------------------------------------
+    def ego_state(self) -> VehicleState:
+        return self.car.state()
+
+    def ego_velocity_world(self) -> np.ndarray:
+        """(2,) m/s, world frame, of the rear-axle centre."""
+        return self.car.velocity_world()
+
+    def ego_acceleration(self) -> np.ndarray:
+        """(2,) m/s^2 in the ego frame (longitudinal filtered, lateral v * yaw rate)."""
+        st = self.car.state()
+        return np.array([st.ax, st.vx * st.yaw_rate])
+
+    def ego2world(self) -> np.ndarray:
+        """(4, 4) ego (rear-axle centre on the ground) to world; planar (roll and pitch ignored)."""
+        x, y, yaw = self.car.pose()
+        c, s = math.cos(yaw), math.sin(yaw)
+        T = np.eye(4)
+        T[:2, :2] = [[c, -s], [s, c]]
+        T[0, 3], T[1, 3] = x, y
+        return T
+
+    def ego_footprint(self) -> np.ndarray:
+        """(4, 2) world corners of the ego's body outline, m."""
+        p = self.params
+        xs = (-p.rear_overhang, p.length - p.rear_overhang)
+        ys = (-p.width / 2, p.width / 2)
+        local = np.array([[xs[0], ys[0]], [xs[1], ys[0]], [xs[1], ys[1]], [xs[0], ys[1]]])
+        T = self.ego2world()
+        return local @ T[:2, :2].T + T[:2, 3]
+
+    def is_offroad(self) -> bool:
+        """Whether any corner of the ego footprint lies outside the drivable area."""
+        return not bool(np.all(self.map.is_drivable(self.ego_footprint())))
+
+    # --- actors ---------------------------------------------------------------------
+    def actor_states(self) -> list[ActorState]:
+        t = self.time
+        out = []
+        for tr in self.tracks:
+            xy, v = tr.position(t), tr.velocity(t)
+            L, W, H = tr.size
+            out.append(ActorState(int(tr.spec.actor_id), tr.spec.kind, bool(tr.spec.target), float(xy[0]),
+                                  float(xy[1]), H / 2, tr.yaw(t), float(v[0]), float(v[1]), L, W, H))
+        return out
+
+    def _track(self, actor_id: int) -> ActorTrack:
+        for tr in self.tracks:
+            if tr.spec.actor_id == actor_id:
+                return tr
+        raise WorldError(f"no actor with id {actor_id} in this world")
+
+    def actor_future(self, actor_id: int, times) -> np.ndarray:
+        """(len(times), 2) world xy, m, of an actor's scripted motion at absolute times (s)."""
+        tr = self._track(actor_id)
+        return np.array([tr.position(float(t)) for t in np.atleast_1d(times)]).reshape(-1, 2)
+
+    def ground_truth(self, map_range: tuple[float, float] | None = MAP_RANGE) -> GroundTruth:
+        """Actor boxes and map polylines in the ego frame now (predicted_xy None). The map is
+        cropped to |x| <= map_range[0], |y| <= map_range[1] m (None: uncropped)."""
+        T = self.ego2world()
+        R, t0 = T[:2, :2], T[:2, 3]
+        _, _, ego_yaw = self.car.pose()
+        states = self.actor_states()
+        boxes = np.zeros((len(states), 7))
+        vel = np.zeros((len(states), 2))
+        for i, a in enumerate(states):
+            xy = R.T @ (np.array([a.x, a.y]) - t0)
+            yaw = math.atan2(math.sin(a.yaw - ego_yaw), math.cos(a.yaw - ego_yaw))
+            boxes[i] = (xy[0], xy[1], a.z, a.length, a.width, a.height, yaw)
+            vel[i] = R.T @ np.array([a.vx, a.vy])
+        world2ego = np.linalg.inv(T)
+        lines, classes = self.map.in_frame(world2ego)
+        if map_range is not None:
+            lines, classes = _crop(lines, classes, map_range)
+        return GroundTruth(boxes=boxes, classes=[a.kind for a in states], velocities=vel,
+                           ids=np.array([a.actor_id for a in states], dtype=int),
+                           is_target=np.array([a.target for a in states], dtype=bool),
+                           map_polylines=lines, map_classes=classes, predicted_xy=None)
+
+    # --- cameras --------------------------------------------------------------------
+    def render(self) -> dict[str, np.ndarray]:
+        """{camera: (H, W, 3) uint8} of the six cameras now."""
+        if self.render_size is None:
+            raise WorldError("this world was built with render_size=None (physics only): it cannot render")
+        if self._renderer is None:
+            from worlds.render import RigRenderer
+            self._renderer = RigRenderer(self.model, self.data, *self.render_size)
+        # mj_step leaves body poses of the step's start: bring them (and the cameras) to now.
+        mujoco.mj_kinematics(self.model, self.data)
+        mujoco.mj_camlight(self.model, self.data)
+        return self._renderer.render()
+
+    def calibration(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """{camera: (K (3, 3), cam2ego (4, 4))} at the render size."""
+        if self.render_size is None:
+            raise WorldError("this world was built with render_size=None: it has no cameras")
+        return rig_calibration(*self.render_size)
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+
+def _crop(lines: list[np.ndarray], classes: list[str], rng: tuple[float, float]
+          ) -> tuple[list[np.ndarray], list[str]]:
+    """Keep the runs of each polyline that lie inside |x| <= rng[0], |y| <= rng[1]."""
+    out, cls = [], []
+    for line, c in zip(lines, classes, strict=True):
+        inside = (np.abs(line[:, 0]) <= rng[0]) & (np.abs(line[:, 1]) <= rng[1])
+        if not inside.any():
+            continue
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], inside.astype(int), [0]])))
+        for a, b in zip(edges[::2], edges[1::2], strict=True):
+            if b - a >= 2:
+                out.append(line[a:b])
+                cls.append(c)
+    return out, cls
