@@ -20,9 +20,11 @@ Everything is on the `sim_time` timeline (s of simulated time):
 | `scalars/*` | speed, steering and acceleration (request, measured), lateral error, solve ms, NNS |
 | `events/log`, `world/collision` | the collision as a text event with its impact speed, and a point there |
 
-The logging cost is bounded: images only at the planner rate and JPEG-compressed, the
-3D scene at the planner rate, scalars and the ego pose at the tracker rate; see
-docs/ecosystem.md for the measured overhead.
+The logging cost is bounded: images only at the planner rate, JPEG-compressed with
+OpenCV (libjpeg-turbo, about 5x faster than PIL here); the 3D scene at the planner rate;
+the tracker-rate signals (scalars, ego pose, the MPC's prediction) are buffered and sent
+as columns once at the end of the run (one call per signal instead of one per step).
+See docs/ecosystem.md for the measured overhead.
 """
 
 from __future__ import annotations
@@ -96,7 +98,9 @@ class RerunRecorder:
         self.rec = None
         self.world = None
         self.driven: list[tuple[float, float]] = []
-        self.last_reference = None
+        self.series: dict[str, tuple[list[float], list[float]]] = {}   # scalar path -> (times, values)
+        self.poses: tuple[list[float], list[list[float]], list[np.ndarray]] = ([], [], [])
+        self.mpc: tuple[list[float], list[np.ndarray]] = ([], [])
         self.log_seconds = 0.0       # wall time spent logging, s (for the overhead figure)
 
     # ------------------------------------------------------------------ setup
@@ -153,7 +157,8 @@ class RerunRecorder:
             images = self.world.render()   # a planner that does not look still gets cameras in the log
         for cam in CAMERA_NAMES:
             if cam in images:
-                rec.log(f"cameras/{cam}", rr.Image(images[cam]).compress(jpeg_quality=self.jpeg_quality))
+                jpeg = encode_jpeg(images[cam], self.jpeg_quality)
+                rec.log(f"cameras/{cam}", rr.EncodedImage(contents=jpeg, media_type="image/jpeg"))
         e2w = np.asarray(observation.ego2world, dtype=float)
         traj = np.concatenate([e2w[:2, 3][None], _ego_to_world(e2w, plan.trajectory)], axis=0)
         rec.log("world/plan", rr.LineStrips3D([_z(traj, 0.15)], colors=PLAN_COLOUR, radii=0.12))
@@ -163,35 +168,58 @@ class RerunRecorder:
         if self.driven:
             rec.log("world/driven", rr.LineStrips3D([_z(np.array(self.driven), 0.08)], colors=DRIVEN_COLOUR,
                                                     radii=0.07))
-        rec.log("scalars/planner/command", rr.Scalars(float(observation.command.neuroncap_index)))
+        self._scalar("scalars/planner/command", t, float(observation.command.neuroncap_index))
         self.log_seconds += time.perf_counter() - start
+
+    def _scalar(self, path: str, t: float, value: float) -> None:
+        times, values = self.series.setdefault(path, ([], []))
+        times.append(float(t))
+        values.append(float(value))
 
     def on_control(self, t: float, state: Any, actuation: Any, reference: Any, tracker_info: Any) -> None:
         start = time.perf_counter()
-        rr, rec = self.rr, self.rec
-        self._time(t)
+        t = float(t)
         self.driven.append((float(state.x), float(state.y)))
-        rec.log("world/ego", rr.Transform3D(translation=[state.x, state.y, 0.0],
-                                            quaternion=_yaw_quat(state.yaw)))
-        rec.log("scalars/speed_mps", rr.Scalars(float(state.speed)))
-        rec.log("scalars/steering_rad/measured", rr.Scalars(float(state.steering)))
-        rec.log("scalars/steering_rad/request", rr.Scalars(float(actuation.steering)))
-        rec.log("scalars/acceleration_mps2/request", rr.Scalars(float(actuation.acceleration)))
-        rec.log("scalars/acceleration_mps2/measured", rr.Scalars(float(state.ax)))
+        self.poses[0].append(t)
+        self.poses[1].append([float(state.x), float(state.y), 0.0])
+        self.poses[2].append(_yaw_quat(float(state.yaw)))
+        self._scalar("scalars/speed_mps", t, state.speed)
+        self._scalar("scalars/steering_rad/measured", t, state.steering)
+        self._scalar("scalars/steering_rad/request", t, actuation.steering)
+        self._scalar("scalars/acceleration_mps2/request", t, actuation.acceleration)
+        self._scalar("scalars/acceleration_mps2/measured", t, state.ax)
         if reference is not None:
-            rec.log("scalars/lateral_error_m", rr.Scalars(lateral_error(reference.xy, state.x, state.y)))
+            self._scalar("scalars/lateral_error_m", t, lateral_error(reference.xy, state.x, state.y))
         if tracker_info is not None:
-            rec.log("scalars/solve_ms", rr.Scalars(float(tracker_info.solve_ms)))
+            self._scalar("scalars/solve_ms", t, tracker_info.solve_ms)
             pred = getattr(tracker_info, "predicted_xy", None)
             if pred is not None and len(pred):
-                strip = _z(np.asarray(pred, dtype=float), 0.2)
-                rec.log("world/mpc", rr.LineStrips3D([strip], colors=MPC_COLOUR, radii=0.08))
+                self.mpc[0].append(t)
+                self.mpc[1].append(_z(np.asarray(pred, dtype=float), 0.2))
         self.log_seconds += time.perf_counter() - start
+
+    def _send_buffers(self) -> None:
+        """The tracker-rate signals, one column call per entity."""
+        rr, rec = self.rr, self.rec
+        for path, (times, values) in self.series.items():
+            rec.send_columns(path, indexes=[rr.TimeColumn(TIMELINE, duration=times)],
+                             columns=rr.Scalars.columns(scalars=values))
+        if self.poses[0]:
+            rec.send_columns("world/ego", indexes=[rr.TimeColumn(TIMELINE, duration=self.poses[0])],
+                             columns=rr.Transform3D.columns(translation=self.poses[1],
+                                                            quaternion=np.array(self.poses[2])))
+        if self.mpc[0]:   # one strip per row
+            rec.send_columns("world/mpc", indexes=[rr.TimeColumn(TIMELINE, duration=self.mpc[0])],
+                             columns=rr.LineStrips3D.columns(strips=self.mpc[1]))
+            rec.log("world/mpc", rr.LineStrips3D.from_fields(colors=MPC_COLOUR, radii=0.08), static=True)
+        self.series, self.poses, self.mpc = {}, ([], [], []), ([], [])
 
     def on_end(self, row: dict[str, Any]) -> None:
         rr = self.rr
         if self.rec is None:   # the run failed before its world existed
             self._open(None)
+        start = time.perf_counter()
+        self._send_buffers()
         rec = self.rec
         end_t = row.get("sim_time_s")
         if end_t is None:
@@ -223,6 +251,7 @@ class RerunRecorder:
                 f"progress {'-' if prog is None else f'{prog:.2f}'}", level="INFO"))
         rec.flush()
         rec.disconnect()   # closes the file sink: the .rrd is complete
+        self.log_seconds += time.perf_counter() - start
         self.rec = None
         self.world = None
 
@@ -272,6 +301,16 @@ class RerunRecorder:
                                                         colors=(0, 120, 60), radii=0.03))
 
 
+def encode_jpeg(image: np.ndarray, quality: int = JPEG_QUALITY) -> bytes:
+    """(H, W, 3) uint8 RGB -> JPEG bytes."""
+    import cv2
+    ok, buf = cv2.imencode(".jpg", cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_RGB2BGR),
+                           [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
+    if not ok:
+        raise ValueError(f"JPEG encoding failed for an image of shape {image.shape}")
+    return buf.tobytes()
+
+
 def world_ego_centre_ahead() -> float:
     """Footprint centre ahead of the rear axle, m, for the shipped car (4.5 m long, 0.85 m rear overhang)."""
     return 4.5 / 2 - 0.85
@@ -311,3 +350,71 @@ def default_blueprint():
         rrb.Vertical(cams, rrb.Horizontal(bev, side, column_shares=[3, 2]), row_shares=[2, 3]),
         collapse_panels=True,
     )
+
+
+# ---------------------------------------------------------------------- logging overhead
+
+def measure_overhead(campaign_path: str, repeats: int = 5, checkpoint: str | None = None,
+                     out_dir: str = "/tmp/bridgead-rerun-overhead") -> dict[str, float]:
+    """Wall time of the same closed-loop run (the campaign's first job, the planner run only,
+    not its no_action reference) without and with the recorder, alternating, `repeats` each;
+    returns the medians and their ratio. With the `bridgead` planner and no trained
+    checkpoint, untrained weights of the shipped configuration cost the same per frame."""
+    import os
+    import statistics
+
+    from campaigns.jobs import plan_jobs
+    from campaigns.planners import build_planner
+    from campaigns.runner import draw_jitter, simulate
+    from campaigns.schema import load_campaign
+
+    campaign = load_campaign(campaign_path)
+    job = plan_jobs(campaign)[0]
+    scenario = campaign.scenario(job.scenario_id)
+    draw = draw_jitter(scenario, job.seed, 0)
+    if campaign.planner.name == "bridgead" and checkpoint is None:
+        try:
+            planner = build_planner(campaign.planner.model_dump())
+        except (RuntimeError, ValueError):
+            from bridgead.adapter import BridgeADPlanner
+            planner = BridgeADPlanner(checkpoint=None, config=campaign.planner.config or "cpu",
+                                      allow_random_init=True)
+    else:
+        spec = campaign.planner.model_dump()
+        if checkpoint is not None:
+            spec["checkpoint"] = checkpoint
+        planner = build_planner(spec)
+    factory = RerunRecorderFactory(out_dir)
+    plain, logged, log_s = [], [], []
+    simulate(campaign, scenario, draw, planner, float("inf"))          # warm-up (imports, first render)
+    for _ in range(repeats):
+        start = time.perf_counter()
+        simulate(campaign, scenario, draw, planner, float("inf"))
+        plain.append(time.perf_counter() - start)
+        recorder = factory(job)
+        start = time.perf_counter()
+        simulate(campaign, scenario, draw, planner, float("inf"), hooks=recorder, job=job)
+        recorder.on_end({"status": "ok"})
+        logged.append(time.perf_counter() - start)
+        log_s.append(recorder.log_seconds)
+    size = os.path.getsize(recorder.path)
+    return {"run_wall_s_p50": statistics.median(plain), "run_wall_rerun_s_p50": statistics.median(logged),
+            "rerun_overhead_ratio": statistics.median(logged) / statistics.median(plain),
+            "rerun_log_s_p50": statistics.median(log_s), "rrd_bytes": float(size), "repeats": float(repeats)}
+
+
+if __name__ == "__main__":
+    import argparse
+    import json
+    import os
+
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    import torch
+    import torch._dynamo  # noqa: F401  (before any EGL context: DESIGN.md, known pitfalls)
+    torch.set_num_threads(1)
+    parser = argparse.ArgumentParser(description="rerun logging overhead of one closed-loop run")
+    parser.add_argument("campaign")
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--checkpoint", default=None)
+    cli = parser.parse_args()
+    print(json.dumps(measure_overhead(cli.campaign, cli.repeats, cli.checkpoint)))

@@ -135,6 +135,7 @@ class MPCConfig(_Strict):
     integrator_substeps: int = Field(2, ge=1, le=20)
     n_obstacle_rows: int = Field(0, ge=0, le=20)             # reserved inequality rows per horizon step
     sqp_iterations: int = Field(1, ge=1, le=10)              # relinearisations per control step
+    codegen: bool = True                                      # compile the linearisation to C (background)
     weights: MPCWeights = MPCWeights()
     osqp: OSQPSettings = OSQPSettings()
     ipopt_max_iter: int = Field(100, ge=1, le=10000)          # nmpc only
@@ -174,7 +175,7 @@ def parse_config(name: str, data: dict[str, Any], source: str = "<dict>") -> Any
         raise ConfigError(f"invalid controller config {source}: top level must be a mapping")
     data = dict(data)
     if name in ("mpc", "nmpc"):
-        data.setdefault("kind", name)
+        data["kind"] = name
     try:
         return CONFIG_TYPES[name](**data)
     except ValidationError as exc:
@@ -187,6 +188,9 @@ def load_config(name: str, path: str | Path | None = None) -> Any:
     """The config of tracker `name` from `path`, or the shipped default."""
     if path is None:
         path = CONFIG_DIR / f"{name}.yaml"
+        if name == "nmpc" and not path.exists():
+            # the reference NMPC solves the same problem as the MPC: same weights and limits
+            path = CONFIG_DIR / "mpc.yaml"
         if not path.exists():
             return parse_config(name, {}, "<defaults>")
     path = Path(path)

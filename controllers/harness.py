@@ -64,8 +64,9 @@ def plan_reference(traj: TimedTrajectory, state: VehicleState, t: float,
         s_way = np.maximum(np.interp(times, truth.t, truth.s), s_car)
         xy = np.stack([np.interp(s_way, truth.s, truth.xy[:, 0]), np.interp(s_way, truth.s, truth.xy[:, 1])],
                       axis=1)
-        # past the trajectory's end (a stop overshot) the plan is to stay where the car is
-        xy[s_way >= truth.s[-1] - 1e-6] = car
+        if s_car >= truth.s[-1] - 1e-6:
+            # past the trajectory's end (a stop overshot): the plan is to stay where the car is
+            xy[:] = car
     return Reference(t=np.concatenate([[t], times]), xy=np.concatenate([[[state.x, state.y]], xy]), v=None)
 
 

@@ -46,6 +46,17 @@ class StateIndex:
 class VehicleModel:
     """A CasADi bicycle model: `kind` 'kinematic' or 'dynamic', parameters `params`."""
 
+    _shared: dict[tuple[str, str], VehicleModel] = {}
+
+    @classmethod
+    def shared(cls, params: VehicleParams, kind: str = "kinematic") -> VehicleModel:
+        """One model per (parameters, kind) in the process, so its compiled functions are
+        built once however many trackers a campaign creates."""
+        key = (params.model_dump_json(exclude={"provenance"}), kind)
+        if key not in cls._shared:
+            cls._shared[key] = cls(params, kind)
+        return cls._shared[key]
+
     def __init__(self, params: VehicleParams, kind: str = "kinematic") -> None:
         if kind not in ("kinematic", "dynamic"):
             raise ValueError(f"unknown model kind {kind!r}: kinematic | dynamic")
@@ -160,19 +171,25 @@ class VehicleModel:
                 "rollout_flat", [z0, U], [ca.horzcat(*outs)], {"cse": True})
         return self._functions[key]
 
-    def rollout_numpy(self, h: float, substeps: int, horizon: int):
+    def rollout_numpy(self, h: float, substeps: int, horizon: int, compile_c: bool = True):
         """The rollout function with numpy in and out, all four outputs from one call
-        (one CasADi evaluation and one dense conversion per control step)."""
-        key = ("rollout_flat", h, substeps, horizon)
+        (one evaluation and one dense conversion per control step), evaluated by
+        compiled C once that is built (controllers.casadi_codegen.FastFunction)."""
+        from controllers.casadi_codegen import FastFunction
+
+        key = ("rollout_fast", h, substeps, horizon, compile_c)
         if key not in self._functions:
             self.rollout_function(h, substeps, horizon)
-        flat = self._functions[key]
+            self._functions[key] = FastFunction(self._functions[("rollout_flat", h, substeps, horizon)],
+                                                compile_c=compile_c)
+        fast = self._functions[key]
         nx, nu, n = self.nx, self.nu, horizon
         cuts = np.cumsum([n + 1, nx * n, nu * n])
 
         def call(z0: np.ndarray, U: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-            out = flat(z0, U).full()                        # (nx, (N+1) + nx N + nu N + N)
+            out = fast(z0, U)[0]                            # (nx, (N+1) + nx N + nu N + N)
             return out[:, :cuts[0]], out[:, cuts[0]:cuts[1]], out[:, cuts[1]:cuts[2]], out[:, cuts[2]:]
+        call.fast = fast  # type: ignore[attr-defined]
         return call
 
     # -- state conversion --------------------------------------------------------------

@@ -41,14 +41,19 @@ class LTVMPC(TrackerBase):
 
     def __init__(self, config: MPCConfig) -> None:
         super().__init__(config)
-        self.model = VehicleModel(config.vehicle, config.model)
+        self.model = VehicleModel.shared(config.vehicle, config.model)
         self.N, self.h = config.horizon_steps, config.step_s
-        self.rollout = self.model.rollout_numpy(self.h, config.integrator_substeps, self.N)
+        self.rollout = self.model.rollout_numpy(self.h, config.integrator_substeps, self.N,
+                                                compile_c=config.codegen)
         self.qp = LTVQP(config, self.model)
         self._U: np.ndarray | None = None       # last good input plan (nu, N)
         self._t_plan = 0.0                       # when it was made
         self._y: np.ndarray | None = None
         self._a_est: float | None = None
+
+    def wait_compiled(self, timeout: float | None = None) -> bool:
+        """Block until the compiled linearisation is in use; True if it is (see casadi_codegen)."""
+        return self.rollout.fast.wait(timeout)
 
     def _reset(self, state: VehicleState) -> None:
         self._U = None

@@ -26,10 +26,11 @@ ACCEPTED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 
 class NMPC(TrackerBase):
     name = "nmpc"
+    _solvers: dict[str, tuple] = {}     # built problems per config, shared in the process
 
     def __init__(self, config: MPCConfig) -> None:
         super().__init__(config)
-        self.model = VehicleModel(config.vehicle, config.model)
+        self.model = VehicleModel.shared(config.vehicle, config.model)
         self.N, self.h = config.horizon_steps, config.step_s
         self._build()
         self._U: np.ndarray | None = None
@@ -39,6 +40,15 @@ class NMPC(TrackerBase):
         self._a_est: float | None = None
 
     def _build(self) -> None:
+        key = self.config.model_dump_json(exclude={"tuned": True, "vehicle": {"provenance"}})
+        if key not in NMPC._solvers:
+            self._build_problem()
+            NMPC._solvers[key] = (self.solver, self.lbx, self.ubx, self.lbg, self.ubg, self.n_dyn,
+                                  self.rollout)
+        (self.solver, self.lbx, self.ubx, self.lbg, self.ubg, self.n_dyn,
+         self.rollout) = NMPC._solvers[key]
+
+    def _build_problem(self) -> None:
         m, c, N, h = self.model, self.config, self.N, self.h
         nx, nu = m.nx, m.nu
         w = c.weights

@@ -39,7 +39,7 @@ class TrackerBase:
         self.dt: float = float(config.dt)
         self._info = TrackerStepInfo()
         self._path: TimedPath | None = None
-        self._path_key: tuple[int, float, float] | None = None
+        self._path_key: bytes | None = None
         self._last = Actuation(0.0, 0.0)
         self._fallback_steps = 0
 
@@ -97,8 +97,7 @@ class TrackerBase:
     # -- helpers ----------------------------------------------------------------------
     def _path_for(self, reference: Reference, state: VehicleState) -> TimedPath:
         # a new plan arrives every 0.5 s; the dense path is rebuilt only then
-        key = (id(reference), float(np.asarray(reference.t)[0]) if np.size(reference.t) else math.nan,
-               float(np.asarray(reference.t)[-1]) if np.size(reference.t) else math.nan)
+        key = _content_key(reference)
         if self._path is None or key != self._path_key:
             self._path = None
             path = TimedPath(reference, fallback_yaw=state.yaw)
@@ -125,3 +124,13 @@ class TrackerBase:
         steer = float(np.clip(a.steering, -veh.max_steer_rad, veh.max_steer_rad))
         accel = float(np.clip(a.acceleration, -veh.max_decel_mps2, veh.max_accel_mps2))
         return Actuation(steer, accel)
+
+
+def _content_key(reference: Reference) -> bytes:
+    """Identifies a reference by its values (a loop may rebuild the same plan's object every step)."""
+    parts = [np.ascontiguousarray(reference.t, dtype=float).tobytes(), b"|",
+             np.ascontiguousarray(reference.xy, dtype=float).tobytes(), b"|"]
+    if reference.v is not None:
+        parts.append(np.ascontiguousarray(reference.v, dtype=float).tobytes())
+    parts.append(str(reference.max_jump_m).encode())
+    return b"".join(parts)

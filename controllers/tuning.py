@@ -2,7 +2,7 @@
 
 Objective (lower is better), over the maneuver set M (each run on the plant, fed like
 the closed loop):
-    J = mean_{m in M} [ lateral_rms_m + 0.1 speed_rms_mps + 0.02 steer_rate_peak_radps
+    J = mean_{m in M} [ lateral_rms_m + 0.1 speed_rms_mps + 0.005 steer_rate_peak_radps
                         + 1.0 * (fraction of steps in fallback) ]
 Search: a (1+1) evolution strategy in log-parameter space (Rechenberg's 1/5 success
 rule for the step size), starting from the current config, seeded, stopped after
@@ -59,7 +59,7 @@ def objective(metrics_list: list[dict[str, Any]]) -> float:
     terms = []
     for m in metrics_list:
         fallback = m["fallback_steps"] / max(1, m["steps"])
-        value = m["lateral_rms_m"] + 0.1 * m["speed_rms_mps"] + 0.02 * m["steer_rate_peak_radps"] + fallback
+        value = m["lateral_rms_m"] + 0.1 * m["speed_rms_mps"] + 0.005 * m["steer_rate_peak_radps"] + fallback
         terms.append(value if math.isfinite(value) else 1e3)
     return float(np.mean(terms))
 
@@ -118,7 +118,7 @@ def tune(name: str, base_config: Any, plant: Plant, seed: int = 0, max_trials: i
             successes.clear()
         log(f"[tune] trial {trials - 1}: J = {j:.4f} (best {best_j:.4f}, sigma {sigma:.2f})")
     figures = {"objective": "mean over maneuvers of lateral_rms_m + 0.1 speed_rms_mps "
-                            "+ 0.02 steer_rate_peak_radps + fallback fraction",
+                            "+ 0.005 steer_rate_peak_radps + fallback fraction",
                "objective_value": best_j, "initial_objective_value": initial_j, "trials": trials,
                "seed": seed, "budget_s": budget_s, "wall_s": time.perf_counter() - start,
                "maneuvers": best_res}

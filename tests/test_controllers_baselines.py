@@ -83,7 +83,8 @@ def test_timed_path_extends_a_moving_plan_and_holds_a_stopping_one():
 
 def test_timed_path_with_given_speeds_uses_them():
     t = np.array([0.0, 1.0, 2.0])
-    path = TimedPath(Reference(t=t, xy=np.array([[0.0, 0.0], [5.0, 0.0], [15.0, 0.0]]), v=np.array([4.0, 7.0, 10.0])))
+    xy = np.array([[0.0, 0.0], [5.0, 0.0], [15.0, 0.0]])
+    path = TimedPath(Reference(t=t, xy=xy, v=np.array([4.0, 7.0, 10.0])))
     assert path.sample(np.array([1.0]))[2][0] == pytest.approx(7.0)
 
 

@@ -111,7 +111,8 @@ def test_warm_start_needs_fewer_iterations_than_cold():
 
 def test_tracks_a_lane_change_closely_on_the_test_plant():
     tracker = build_tracker("mpc")
-    metrics, _ = run_tracking(BicyclePlant(tracker.vehicle), tracker, build_maneuver("double_lane_change", 15.0))
+    traj = build_maneuver("double_lane_change", 15.0)
+    metrics, _ = run_tracking(BicyclePlant(tracker.vehicle), tracker, traj)
     assert metrics["fallback_steps"] == 0
     assert metrics["lateral_rms_m"] < 0.1 and metrics["speed_rms_mps"] < 0.1
     info = tracker.last_info
@@ -159,7 +160,8 @@ def test_infeasible_qp_falls_back_and_recovers():
     tracker.reset(state)
     tracker.step(state, straight_reference(0.0))
     assert tracker.last_info.status == "ok"
-    tracker.step(dataclasses.replace(state, t=0.05), straight_reference(0.0), obstacles=[_obstacle_ahead(30.0)])
+    tracker.step(dataclasses.replace(state, t=0.05), straight_reference(0.0),
+                 obstacles=[_obstacle_ahead(30.0)])
     assert "infeasible" in tracker.last_info.status
     tracker.step(dataclasses.replace(state, t=0.1), straight_reference(0.0), obstacles=None)
     assert tracker.last_info.status == "ok"          # unused rows are inactive again
@@ -199,15 +201,14 @@ def test_500_steps_with_injected_failures_never_raise():
     state = plant.reset(VehicleState(0.0, 0.0, 0.0, v))
     tracker.reset(state)
     statuses = []
-    rng = np.random.default_rng(0)
     for k in range(500):
         t = 0.05 * k
         state = dataclasses.replace(state, t=t)
         if k % 10 == 0:
             times = t + np.arange(0.0, 3.01, 0.5)
             s0 = state.x
-            ref = Reference(t=times, xy=np.stack([s0 + v * (times - t), 0.5 * np.sin(0.05 * (s0 + v * (times - t)))],
-                                                 axis=1))
+            xs = s0 + v * (times - t)
+            ref = Reference(t=times, xy=np.stack([xs, 0.5 * np.sin(0.05 * xs)], axis=1))
         kind = k % 50
         if kind == 7:      # corrupt plan
             bad = Reference(t=ref.t, xy=np.where(np.arange(len(ref.t))[:, None] == 3, np.nan, ref.xy))
@@ -225,8 +226,6 @@ def test_500_steps_with_injected_failures_never_raise():
         assert isinstance(act, Actuation) and math.isfinite(act.steering) and math.isfinite(act.acceleration)
         statuses.append(tracker.last_info.status)
         state = plant.step(act, tracker.dt)
-        del rng
-        rng = None
     kinds = {s.split(":")[1].strip().split()[0] for s in statuses if s != "ok"}
     assert {"invalid", "osqp", "non-finite"} <= kinds, kinds
     assert statuses.count("ok") > 400

@@ -2,7 +2,7 @@
 
 import numpy as np
 import torch
-from model_rig import CAMERA_YAWS_DEG, cam2ego, intrinsics
+from model_rig import CAMERA_YAWS_DEG, cam2ego, intrinsics, one_torch_thread  # noqa: F401
 
 from bridgead.model.deformable import BoxKeypoints, aggregate
 from bridgead.model.geometry import project_points
@@ -55,7 +55,8 @@ def test_samples_projected_pixel_in_every_camera_and_level():
             u, v = (j + 0.5) * s - 0.5, (i + 0.5) * s - 0.5
             pts = point_for_pixel(cam, u, v, depth=12.0).view(1, 1, 1, 3)
             out = aggregate(feats, pts, one_hot_weights(1, 1, cam, level), k, c2e, (W, H))
-            assert torch.allclose(out[0, 0], torch.tensor([1000.0 * cam + 100 * level + j, float(i)]), atol=1e-3)
+            expected = torch.tensor([1000.0 * cam + 100 * level + j, float(i)])
+            assert torch.allclose(out[0, 0], expected, atol=1e-3)
 
 
 def test_bilinear_between_pixels_and_zero_outside_or_behind():
@@ -79,7 +80,8 @@ def test_bilinear_between_pixels_and_zero_outside_or_behind():
 def test_weights_mix_points_and_groups_linearly():
     k, c2e = rig()
     feats = pattern_features()
-    pts = torch.stack([point_for_pixel(0, 3.0, 4.0, 10.0), point_for_pixel(0, 20.0, 9.0, 10.0)]).view(1, 1, 2, 3)
+    pts = torch.stack([point_for_pixel(0, 3.0, 4.0, 10.0), point_for_pixel(0, 20.0, 9.0, 10.0)])
+    pts = pts.view(1, 1, 2, 3)
     w = torch.zeros(1, 1, 2, CAMS, len(STRIDES), 2)
     w[0, 0, 0, 0, 0] = torch.tensor([0.25, 1.0])     # group 0 (channel 0), group 1 (channel 1)
     w[0, 0, 1, 0, 0] = torch.tensor([0.75, 0.0])

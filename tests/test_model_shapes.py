@@ -3,7 +3,7 @@
 import io
 
 import torch
-from model_rig import model_inputs
+from model_rig import model_inputs, one_torch_thread  # noqa: F401
 
 from bridgead.model.bridgead import BridgeAD
 from bridgead.model.config import get_config
@@ -53,7 +53,8 @@ def test_cpu_config_shapes_over_frames_and_size():
 
 def test_paper_config_sizes_and_forward():
     paper = get_config("paper")
-    assert (paper.embed_dims, paper.num_queries, paper.num_map_queries, paper.motion_modes) == (256, 900, 100, 6)
+    sizes = (paper.embed_dims, paper.num_queries, paper.num_map_queries, paper.motion_modes)
+    assert sizes == (256, 900, 100, 6)
     assert (paper.t_mot, paper.t_plan, paper.memory_frames, paper.t_m2m, paper.t_p2p) == (12, 6, 3, 6, 3)
     assert (paper.image_width, paper.image_height) == (704, 256)
     # Full-size paper forward runs in `bridgead bench`; here a reduced input and query count keep it quick.

@@ -4,11 +4,13 @@ import math
 
 import pytest
 import torch
-from model_rig import model_inputs
+from model_rig import model_inputs, one_torch_thread  # noqa: F401
 
 from bridgead.model import geometry as geo
 from bridgead.model.bridgead import BridgeAD
 from bridgead.model.config import get_config
+
+DT = torch.tensor([0.5])
 
 
 def anchor_at(x, y, yaw, vx, vy):
@@ -29,12 +31,12 @@ def pose(x, y, yaw):
 
 def test_anchor_moves_by_velocity_and_ego_motion():
     prev, cur = pose(0, 0, 0), pose(5, 0, 0)          # ego drove 5 m forward
-    moved = geo.transform_anchors(anchor_at(10, 1, 0, 2, 0), geo.relative_pose(prev, cur), torch.tensor([0.5]))
+    moved = geo.transform_anchors(anchor_at(10, 1, 0, 2, 0), geo.relative_pose(prev, cur), DT)
     assert moved[0, 0, geo.X].item() == pytest.approx(10 + 2 * 0.5 - 5)
     assert moved[0, 0, geo.Y].item() == pytest.approx(1)
     # ego turned 90 degrees left at the same place: a car ahead (x = 10) is now on the right (y = -10)
     prev, cur = pose(0, 0, 0), pose(0, 0, math.pi / 2)
-    moved = geo.transform_anchors(anchor_at(10, 0, 0, 0, 4), geo.relative_pose(prev, cur), torch.tensor([0.5]))
+    moved = geo.transform_anchors(anchor_at(10, 0, 0, 0, 4), geo.relative_pose(prev, cur), DT)
     assert moved[0, 0, geo.X].item() == pytest.approx(2.0, abs=1e-5)     # its own motion: +2 m in old y
     assert moved[0, 0, geo.Y].item() == pytest.approx(-10.0, abs=1e-5)
     yaw = math.atan2(moved[0, 0, geo.SIN_YAW].item(), moved[0, 0, geo.COS_YAW].item())

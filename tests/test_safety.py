@@ -219,3 +219,106 @@ def test_spec_is_validated_and_described():
 def test_default_footprint_is_the_testbed_car():
     ego = EgoFootprint.of_testbed_car()
     assert 4.0 < ego.length < 5.5 and 1.6 < ego.width < 2.1 and 0.5 < ego.centre_ahead_m < 2.5
+
+
+# ----------------------------------------------------------------------------- closed loop
+#
+# A perceiving planner stands in for a learned model's aux outputs: it drives straight at
+# its speed and reports, as its own detections and predicted motion, what it perceives
+# (here: the ground truth, i.e. a perfect detector). The safety layers read only its aux.
+
+CLOSED_LOOP = """
+name: safety-closed-loop
+seed: 2
+runs_per_scenario: 1
+duration_s: 5
+planner: {{name: constant_velocity}}
+controller: {{name: mpc{config}}}
+scenarios:
+  - id: parked
+    type: stationary
+    world: straight
+    ego: {{speed_mps: 10}}
+    actors:
+      - kind: car
+        target: true
+        waypoints: [[0.0, 30.0, 0.0]]
+"""
+
+
+class PerceivingPlanner:
+    """Planning modes: keep the lane, or (with swerves) move one lane left or right; the
+    first mode is its choice. Aux: boxes and constant-velocity motion of what it sees."""
+
+    name = "perceiving"
+    privileged = True
+    needs_images = False
+
+    def __init__(self, swerves: bool = True) -> None:
+        self.swerves = swerves
+        self.speed = None
+
+    def reset(self) -> None:
+        self.speed = None
+
+    def plan(self, obs: Observation) -> Plan:
+        if self.speed is None:
+            self.speed = obs.ego_state.speed
+        modes = [straight(self.speed)]
+        if self.swerves:
+            modes += [swerve(self.speed, 3.5), swerve(self.speed, -3.5)]
+        gt = obs.ground_truth
+        motion = gt.predicted_xy[:, None] if gt.predicted_xy is not None else None
+        aux = PlanAux(boxes=gt.boxes, box_scores=np.full(len(gt.boxes), 0.9), box_classes=list(gt.classes),
+                      track_ids=gt.ids, motion=motion,
+                      motion_scores=None if motion is None else np.ones((len(gt.boxes), 1)),
+                      plan_modes=np.stack(modes), plan_scores=np.linspace(0.9, 0.5, len(modes)), chosen_mode=0)
+        return Plan(trajectory=modes[0], aux=aux)
+
+
+def closed_loop(tmp_path, safety_name: str, swerves: bool = True, obstacle_rows: int = 0):
+    from campaigns.runner import draw_jitter, simulate
+    from campaigns.schema import load_campaign
+    config = ""
+    if obstacle_rows:
+        import yaml
+
+        import controllers
+        shipped = yaml.safe_load(open(f"{controllers.__path__[0]}/configs/mpc.yaml"))
+        shipped["n_obstacle_rows"] = obstacle_rows
+        (tmp_path / "mpc_obstacles.yaml").write_text(yaml.safe_dump(shipped))
+        config = f", config: '{tmp_path / 'mpc_obstacles.yaml'}'"
+    path = tmp_path / "c.yaml"
+    path.write_text(CLOSED_LOOP.format(config=config))
+    campaign = load_campaign(path)
+    scenario = campaign.scenarios[0]
+    safety = build_safety({"name": safety_name}) if safety_name != "none" else None
+    res = simulate(campaign, scenario, draw_jitter(scenario, 2, 0), PerceivingPlanner(swerves), float("inf"),
+                   safety=safety)
+    driven = float(res.s_route[-1] - res.s_route[0])
+    return res, driven, safety
+
+
+def test_closed_loop_rescore_avoids_the_parked_car(tmp_path):
+    res_none, _, _ = closed_loop(tmp_path, "none")
+    assert res_none.collided                              # the planner's first choice drives into it
+    res, driven, layer = closed_loop(tmp_path, "rescore")
+    assert not res.collided and layer.stats["mode_switches"] >= 1
+    assert driven > 40.0                                  # it went around, not just stopped
+    assert res.max_lateral_offset > 2.0
+
+
+def test_closed_loop_tracker_variant_stops_when_no_mode_is_free(tmp_path):
+    res, driven, layer = closed_loop(tmp_path, "tracker", swerves=False)
+    assert not res.collided and layer.stats["stops"] >= 1
+    assert driven < 30.0 - 4.5 / 2                        # it stopped short of the car: progress shows it
+    assert res.max_lateral_offset < 0.5
+
+
+def test_closed_loop_mpc_keeps_clear_of_predicted_obstacles(tmp_path):
+    # Free swerve modes exist, so the tracker variant keeps the planner's (colliding) choice
+    # and no stop plan engages: only the MPC's obstacle rows can keep the car clear.
+    blind, _, _ = closed_loop(tmp_path, "tracker", swerves=True, obstacle_rows=0)
+    assert blind.collided                       # an MPC without obstacle rows ignores them
+    res, _, layer = closed_loop(tmp_path, "tracker", swerves=True, obstacle_rows=2)
+    assert not res.collided and layer.stats["stops"] == 0

@@ -86,24 +86,21 @@ def test_interrupted_training_resumes_to_identical_weights(tmp_path):
     data = tiny_dataset()
     init = stage1_path(tiny_checkpoint())
     full = tmp_path / "full.pt"
-    train(tiny_train_options(data, full, init=init, stage2_steps=3, checkpoint_every=1))
+    train(tiny_train_options(data, full, init=init, stage2_steps=2, checkpoint_every=1))
     cut = tmp_path / "cut.pt"
     # time limit ~0: stops (with a saved state) at the first checkpoint, after one step.
-    train(tiny_train_options(data, cut, init=init, stage2_steps=3, checkpoint_every=1, time_limit_s=1e-6))
+    train(tiny_train_options(data, cut, init=init, stage2_steps=2, checkpoint_every=1, time_limit_s=1e-6))
     assert state_path(cut).exists()
     assert load_model_checkpoint(cut)["meta"]["partial"]
-    train(tiny_train_options(data, cut, init=init, stage2_steps=3, checkpoint_every=1))
+    # An option that defines the run must match to resume that state.
+    with pytest.raises(ValueError, match="other options"):
+        train(tiny_train_options(data, cut, init=init, stage2_steps=2, checkpoint_every=1, lr=5e-4))
+    train(tiny_train_options(data, cut, init=init, stage2_steps=2, checkpoint_every=1))
     assert not state_path(cut).exists()
     a, b = load_model_checkpoint(full)["model"], load_model_checkpoint(cut)["model"]
     assert a.keys() == b.keys()
     assert all(torch.equal(a[k], b[k]) for k in a)
     assert [r["total"] for r in _log(full)] == [r["total"] for r in _log(cut)]
-    # Changing an option that defines the run refuses to resume a foreign state.
-    train(tiny_train_options(data, tmp_path / "x.pt", init=init, stage2_steps=3, checkpoint_every=1,
-                             time_limit_s=1e-6))
-    with pytest.raises(ValueError, match="other options"):
-        train(tiny_train_options(data, tmp_path / "x.pt", init=init, stage2_steps=3, checkpoint_every=1,
-                                 lr=5e-4))
 
 
 def test_non_finite_losses_are_skipped_then_training_stops(tmp_path):

@@ -103,3 +103,27 @@ def test_standstill_braking_holds():
     w = build_world("straight", ego_speed=0.0, render_size=None)
     st = w.run(Actuation(0.0, -3.0), 1.0)
     assert abs(st.vx) < 0.01 and np.isfinite(st.x)
+
+
+def test_wheel_speeds_match_rolling(plant):
+    plant.reset(VehicleState(0.0, 0.0, 0.0, 10.0))
+    plant.step(Actuation(0.0, 0.0), 0.5)
+    w = plant.world.wheel_speeds()
+    assert w.shape == (4,)
+    assert w == pytest.approx(np.full(4, 10.0 / plant.params.wheel_radius), rel=0.02)
+
+
+def test_full_lock_at_speed_stays_on_its_wheels(plant):
+    """Lateral grip is bounded by the friction circle (elliptic cones): no rollover."""
+    def v_cog(st):  # velocity of the centre of mass, 1.55 m ahead of the rear axle
+        return st.velocity_world + st.yaw_rate * plant.params.cog_to_rear * np.array(
+            [-math.sin(st.yaw), math.cos(st.yaw)])
+
+    st = plant.reset(VehicleState(0.0, 0.0, 0.0, 20.0))
+    a_max = 0.0
+    for _ in range(40):
+        v0 = v_cog(st)
+        st = plant.step(Actuation(0.6, 0.0), 0.05)
+        a_max = max(a_max, float(np.linalg.norm(v_cog(st) - v0)) / 0.05)  # planar, m/s^2
+        assert abs(plant.world.data.qpos[2]) < 0.05
+    assert a_max < 1.15 * plant.params.tyre_friction * 9.81

@@ -41,7 +41,7 @@ ASSETS = """
          mark="random" random="0.25" markrgb="0.36 0.36 0.37"/>
 <texture name="pavement_tex" type="2d" builtin="checker" rgb1="0.60 0.58 0.55" rgb2="0.55 0.53 0.50"
          width="128" height="128" mark="edge" markrgb="0.45 0.44 0.42"/>
-<material name="grass" texture="grass_tex" texrepeat="80 80" texuniform="false" specular="0" reflectance="0"/>
+<material name="grass" texture="grass_tex" texrepeat="1 1" specular="0" reflectance="0"/>
 <material name="ego_paint" rgba="0.15 0.30 0.65 1" specular="0.4"/>
 <material name="glass" rgba="0.12 0.14 0.18 1" specular="0.6"/>
 <material name="tyre" rgba="0.05 0.05 0.05 1"/>
@@ -49,7 +49,7 @@ ASSETS = """
 """
 
 # uv scale per material: texture repeats every 1 / scale m.
-UV_SCALE = {"asphalt": 0.125, "pavement": 0.5, "paint": 1.0, "kerb": 1.0}
+UV_SCALE = {"asphalt": 0.125, "pavement": 0.5, "paint": 1.0, "kerb": 1.0, "grass": 0.2}
 
 
 def _mesh_xml(surfaces: Surfaces) -> tuple[str, str]:
@@ -68,6 +68,41 @@ def _mesh_xml(surfaces: Surfaces) -> tuple[str, str]:
     return "".join(assets), "".join(geoms)
 
 
+GRASS_CELL = 5.0  # m, grid of the visible ground mesh
+
+
+def ground_quads(layout: WorldLayout) -> Surfaces:
+    """The visible ground: the ground area minus the roads and pavements (drawing grass
+    under the asphalt would only cost fill rate), as row runs of GRASS_CELL cells."""
+    from matplotlib.path import Path as MplPath
+
+    x0, y0, x1, y1 = layout.bounds
+    xs = np.arange(x0, x1 + 1e-9, GRASS_CELL)
+    ys = np.arange(y0, y1 + 1e-9, GRASS_CELL)
+    paths = [MplPath(p) for p in layout.paved]
+    # A cell is covered when its corners, edge midpoints and centre all lie on pavement or road.
+    offs = np.array([[0, 0], [1, 0], [0, 1], [1, 1], [0.5, 0], [0, 0.5], [1, 0.5], [0.5, 1], [0.5, 0.5]])
+    surf = Surfaces()
+    for y in ys[:-1]:
+        cx = xs[:-1]
+        corner = np.stack([cx, np.full_like(cx, y)], axis=1)  # (C, 2)
+        pts = (corner[:, None, :] + offs[None] * GRASS_CELL).reshape(-1, 2)
+        inside = np.zeros(len(pts), dtype=bool)
+        for p in paths:
+            inside |= p.contains_points(pts)
+        covered = inside.reshape(len(cx), len(offs)).all(axis=1)
+        run_start = None
+        for i, cov in enumerate(list(covered) + [True]):
+            if not cov and run_start is None:
+                run_start = i
+            elif cov and run_start is not None:
+                a, b = xs[run_start], xs[i]
+                surf.quad("grass", np.array([[a, y, 0.0], [b, y, 0.0], [b, y + GRASS_CELL, 0.0],
+                                             [a, y + GRASS_CELL, 0.0]]))
+                run_start = None
+    return surf
+
+
 def build_mjcf(layout: WorldLayout, params: VehicleParams, ego_pos: tuple[float, float, float],
                camera_xml: str = "", actor_bodies: str = "", actor_assets: str = "",
                render_size: tuple[int, int] | None = None, visuals: bool = True) -> str:
@@ -76,17 +111,24 @@ def build_mjcf(layout: WorldLayout, params: VehicleParams, ego_pos: tuple[float,
     x0, y0, x1, y1 = layout.bounds
     cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
     hx, hy = (x1 - x0) / 2, (y1 - y0) / 2
-    mesh_assets, mesh_geoms = _mesh_xml(layout.surfaces) if visuals else ("", "")
+    if visuals:
+        surfaces = Surfaces()
+        for mat, quads in list(layout.surfaces.quads.items()) + list(ground_quads(layout).quads.items()):
+            surfaces.quads[mat].extend(quads)
+        mesh_assets, mesh_geoms = _mesh_xml(surfaces)
+    else:
+        mesh_assets, mesh_geoms = "", ""
     w, h = render_size if render_size else (640, 480)
-    reps = np.maximum(1, np.round(np.array([hx, hy]) / 2.5)).astype(int)
     return f"""<mujoco model="world_{layout.name}">
 <compiler angle="radian" autolimits="true"/>
 <statistic extent="100" center="0 0 0"/>
-<option timestep="{TIMESTEP}" integrator="implicitfast" cone="pyramidal"/>
-<!-- znear and zfar are fractions of the extent (100 m): clip 0.2 m .. 500 m -->
+<option timestep="{TIMESTEP}" integrator="implicitfast" cone="elliptic"/>
+<!-- znear and zfar are fractions of the extent (100 m): clip 0.2 m .. 500 m. No
+     multisampling, no shadows, coarse tessellation of round geoms: on software EGL the
+     render cost is rasterisation (docs/worlds.md). -->
 <visual>
   <global offwidth="{max(w, 64)}" offheight="{max(h, 64)}"/>
-  <quality offsamples="0" shadowsize="0"/>
+  <quality offsamples="0" shadowsize="0" numslices="12" numstacks="6" numquads="1"/>
   <headlight ambient="0.45 0.45 0.45" diffuse="0.5 0.5 0.5" specular="0.1 0.1 0.1"/>
   <map znear="0.002" zfar="5"/>
 </visual>
@@ -94,7 +136,8 @@ def build_mjcf(layout: WorldLayout, params: VehicleParams, ego_pos: tuple[float,
 <worldbody>
   <light name="sun" directional="true" castshadow="false" pos="0 0 100" dir="0.3 0.2 -1"
          diffuse="0.5 0.5 0.5" specular="0.1 0.1 0.1"/>
-  <geom name="ground" type="plane" pos="{cx} {cy} 0" size="{hx} {hy} {PLANE_GRID}" material="grass"
+  <!-- The plane is for contact only (infinite); the visible ground is the grass mesh. -->
+  <geom name="ground" type="plane" pos="{cx} {cy} 0" size="{hx} {hy} {PLANE_GRID}" group="3" rgba="0 0 0 0"
         contype="{BIT_GROUND}" conaffinity="{BIT_EGO}" condim="3" friction="1.0 0.005 0.0001"/>
   {mesh_geoms}
   {car_body_xml(params, ego_pos, camera_xml)}
@@ -102,4 +145,4 @@ def build_mjcf(layout: WorldLayout, params: VehicleParams, ego_pos: tuple[float,
 </worldbody>
 <contact>{car_contact_xml()}</contact>
 <actuator>{car_actuators_xml(params)}</actuator>
-</mujoco>""".replace("texrepeat=\"80 80\"", f'texrepeat="{reps[0]} {reps[1]}"')
+</mujoco>"""

@@ -11,7 +11,7 @@ see road. Geometry of each world: docs/worlds.md.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -25,6 +25,7 @@ HALF_ROAD = LANE_WIDTH * LANES_PER_SIDE  # centre line to kerb, m (7.0)
 PAVEMENT_WIDTH = 3.0      # m, beyond each kerb
 LINE_WIDTH = 0.15         # m, painted lines
 CENTRE_OFFSET = LANE_WIDTH / 2  # the centre line's l on the reference line (+1.75 m)
+PAVED_HALF = HALF_ROAD + PAVEMENT_WIDTH  # centre line to the pavement's outer edge, m
 ROAD_BACK = -60.0         # s where roads begin behind the ego start, m
 MARGIN = 40.0             # ground beyond the roads' extent, m
 
@@ -41,6 +42,7 @@ class WorldLayout:
     map: VectorMap
     bounds: tuple[float, float, float, float]
     surfaces: Surfaces
+    paved: list[np.ndarray] = field(default_factory=list)  # polygons (Q, 2) of road + pavements
 
     def inside(self, xy: np.ndarray) -> bool:
         """Whether a world point (m) lies on the ground area."""
@@ -93,10 +95,11 @@ def _zebra(surf: Surfaces, vmap: VectorMap, centre: Path, s: float, depth: float
     vmap.add(outline, "ped_crossing")
 
 
-def _carriageway(centre: Path, s0: float, s1: float) -> np.ndarray:
-    """The drivable polygon (Q, 2) of a road between s0 and s1, m."""
-    right = centre.polyline(2.0, -HALF_ROAD, s0, s1)
-    left = centre.polyline(2.0, HALF_ROAD, s0, s1)
+def _carriageway(centre: Path, s0: float, s1: float, half_width: float = HALF_ROAD) -> np.ndarray:
+    """The polygon (Q, 2) of a road between s0 and s1 (m), half_width m each side of its
+    centre line (default: the drivable carriageway)."""
+    right = centre.polyline(2.0, -half_width, s0, s1)
+    left = centre.polyline(2.0, half_width, s0, s1)
     return np.concatenate([right, left[::-1]], axis=0)
 
 
@@ -119,7 +122,7 @@ def make_straight(length: float = 300.0) -> WorldLayout:
     vmap.add_drivable(_carriageway(centre, ROAD_BACK, length))
     outer = [centre.polyline(5.0, side * (HALF_ROAD + PAVEMENT_WIDTH)) for side in (-1, 1)]
     return WorldLayout("straight", make_straight.__doc__, ref, {"straight": ref}, "straight", vmap,
-                       _bounds(outer), surf)
+                       _bounds(outer), surf, [_carriageway(centre, ROAD_BACK, length, PAVED_HALF)])
 
 
 def make_curve(straight_before: float = 40.0, radius: float = 100.0, angle_deg: float = 90.0,
@@ -138,7 +141,7 @@ def make_curve(straight_before: float = 40.0, radius: float = 100.0, angle_deg: 
     vmap.add_drivable(_carriageway(centre, centre.s_start, centre.s_end))
     outer = [centre.polyline(5.0, side * (HALF_ROAD + PAVEMENT_WIDTH)) for side in (-1, 1)]
     return WorldLayout("curve", make_curve.__doc__, ref, {"straight": ref}, "straight", vmap,
-                       _bounds(outer), surf)
+                       _bounds(outer), surf, [_carriageway(centre, centre.s_start, centre.s_end, PAVED_HALF)])
 
 
 JUNCTION_S = 60.0      # s of the crossing road's centre line on the reference line, m
@@ -195,7 +198,10 @@ def make_junction(length: float = 300.0) -> WorldLayout:
             s_start=ROAD_BACK),
     }
     outer = [np.array([[ROAD_BACK, -CROSS_REACH], [length, CROSS_REACH]])]
-    return WorldLayout("junction", make_junction.__doc__, ref, routes, "straight", vmap, _bounds(outer), surf)
+    paved = [_carriageway(main, ROAD_BACK, length, PAVED_HALF),
+             _carriageway(cross, -CROSS_REACH, CROSS_REACH, PAVED_HALF)]
+    return WorldLayout("junction", make_junction.__doc__, ref, routes, "straight", vmap, _bounds(outer), surf,
+                       paved)
 
 
 def _densify(points: np.ndarray, ds: float) -> np.ndarray:

@@ -50,6 +50,9 @@ class VehicleParams:
     knuckle_mass: float = 5.0
     wheel_width: float = 0.22
     tyre_friction: float = 1.0        # dry asphalt
+    spring_front: float = 35000.0     # N/m per corner (body bounce about 1.4 Hz)
+    spring_rear: float = 30000.0      # N/m per corner
+    damper: float = 3000.0            # N s/m per corner
     max_steer: float = 0.6            # bicycle-equivalent front road-wheel angle, rad
     max_steer_rate: float = 0.8       # rad/s (about 690 deg/s at the steering wheel, ratio 15)
     steer_kp: float = 8000.0          # N m / rad, knuckle position servo
@@ -110,11 +113,20 @@ def car_body_xml(p: VehicleParams, pos: tuple[float, float, float] = (0.0, 0.0, 
     col = f'contype="{BIT_EGO}" conaffinity="{BIT_GROUND}"'
     vis = 'contype="0" conaffinity="0" group="1" mass="0"'
     wheels = []
+    front_share = p.cog_to_rear / p.wheelbase
     for w in WHEELS:
         x = p.wheelbase if w[0] == "f" else 0.0
         y = half if w[1] == "l" else -half
+        # Suspension: a vertical slide per corner whose spring carries the corner's sprung
+        # load at zero deflection (springref), so the car rests at its design height.
+        share = front_share if w[0] == "f" else 1.0 - front_share
+        k = p.spring_front if w[0] == "f" else p.spring_rear
+        load = p.chassis_mass * share / 2 * GRAVITY
+        susp = (f'<joint name="{name}_susp_{w}" type="slide" axis="0 0 1" stiffness="{k}" '
+                f'springref="{-load / k:.6f}" damping="{p.damper}" range="-0.1 0.1"/>')
         wheel = (
             f'<body name="{name}_wheel_{w}" pos="0 0 0">'
+            + (susp if w[0] == "r" else "") +
             f'<joint name="{name}_spin_{w}" type="hinge" axis="0 1 0" damping="0.01"/>'
             f'<inertial pos="0 0 0" mass="{p.wheel_mass}" diaginertia="{0.6 * p.wheel_spin_inertia:.4f} '
             f'{p.wheel_spin_inertia:.4f} {0.6 * p.wheel_spin_inertia:.4f}"/>'
@@ -125,7 +137,7 @@ def car_body_xml(p: VehicleParams, pos: tuple[float, float, float] = (0.0, 0.0, 
             f'</body>')
         if w[0] == "f":
             wheels.append(
-                f'<body name="{name}_knuckle_{w}" pos="{x} {y} {r}">'
+                f'<body name="{name}_knuckle_{w}" pos="{x} {y} {r}">{susp}'
                 f'<joint name="{name}_steer_{w}" type="hinge" axis="0 0 1" range="-0.75 0.75" damping="20"/>'
                 f'<inertial pos="0 0 0" mass="{p.knuckle_mass}" diaginertia="0.1 0.1 0.1"/>'
                 f'{wheel}</body>')

@@ -246,6 +246,10 @@ class World:
     def ego_state(self) -> VehicleState:
         return self.car.state()
 
+    def wheel_speeds(self) -> np.ndarray:
+        """(4,) wheel spin rates fl, fr, rl, rr, rad/s."""
+        return self.car.wheel_speeds()
+
     def ego_velocity_world(self) -> np.ndarray:
         """(2,) m/s, world frame, of the rear-axle centre."""
         return self.car.velocity_world()

@@ -36,6 +36,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--store-size", type=_size, default=(256, 96),
                         help="stored image size WxH (default 256x96, the cpu model's input)")
     parser.add_argument("--jpeg-quality", type=int, default=90)
+    parser.add_argument("--speed-range", type=float, nargs=2, default=(5.0, 17.0), metavar=("LO", "HI"),
+                        help="ego speed range, m/s (default 5 17)")
     parser.add_argument("--max-duration", type=float, default=None,
                         help="cap every scene at this many seconds (smoke runs, tests)")
     parser.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
@@ -48,13 +50,18 @@ def main(args: argparse.Namespace) -> int:
 
     from campaigns.datagen.generate import GenerateOptions, generate
 
+    lo, hi = args.speed_range
+    if not 0.0 < lo <= hi <= 30.0:
+        print(f"bridgead datagen: --speed-range {lo} {hi} must satisfy 0 < LO <= HI <= 30", file=sys.stderr)
+        return 2
     if not 1 <= args.jpeg_quality <= 100:
         print(f"bridgead datagen: --jpeg-quality {args.jpeg_quality} is not in 1..100", file=sys.stderr)
         return 2
     try:
         opts = GenerateOptions(out=args.out, scenes=args.scenes, seed=args.seed, workers=args.workers,
                                render_size=args.render_size, store_size=args.store_size,
-                               jpeg_quality=args.jpeg_quality, max_duration_s=args.max_duration)
+                               jpeg_quality=args.jpeg_quality, max_duration_s=args.max_duration,
+                               speed_range=(lo, hi))
         summary = generate(opts)
     except ValueError as exc:
         print(f"bridgead datagen: {exc}", file=sys.stderr)

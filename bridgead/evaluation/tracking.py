@@ -6,9 +6,9 @@ tracking challenge (devkit eval/tracking: algo.py, mot.py), re-implemented here:
   a ground-truth object keeps its previous track if that track is still within the
   threshold, the rest are assigned by the Hungarian algorithm; an identity switch (IDS)
   is a ground-truth object matched to a different track than at its previous match.
-- Score thresholds are chosen so that recall takes 40 values evenly spaced in
-  [0.1, 1]; at recall r with P ground-truth objects,
-  MOTAR = max(0, 1 - (IDS + FP + FN - (1 - r) P) / (r P)).
+- Score thresholds are chosen so that recall reaches 40 values evenly spaced in
+  [0.1, 1]; at a threshold whose achieved recall is r, with P ground-truth objects,
+  MOTAR = max(0, 1 - (IDS + FP + FN - (1 - r) P) / (r P)) (the devkit's motar()).
   AMOTA = mean over the 40 recall values of MOTAR; AMOTP = mean over them of the mean
   distance of matched pairs (MOTP). A recall value the tracker never reaches scores
   MOTAR 0 and MOTP 2 m (the threshold), as in the devkit.
@@ -102,14 +102,16 @@ def tracking_metrics(scenes: list[list[tuple[FrameBoxes, FrameBoxes]]]) -> dict[
             continue
         classes += 1
         motar, motp, best_mota, best_ids = [], [], -np.inf, 0
-        for r, th in zip(np.linspace(MIN_RECALL, 1.0, NUM_RECALL), _recall_thresholds(scenes, cls, n_gt),
-                         strict=True):
+        for th in _recall_thresholds(scenes, cls, n_gt):
             if th is None:
                 motar.append(0.0)
                 motp.append(MATCH_DIST)
                 continue
             m = _clear_mot(scenes, cls, th)
-            motar.append(max(0.0, 1.0 - (m["ids"] + m["fp"] + m["fn"] - (1 - r) * n_gt) / (r * n_gt)))
+            # The devkit's motar(): recall is the one achieved at this threshold.
+            rec = m["tp"] / n_gt
+            motar.append(max(0.0, 1.0 - (m["ids"] + m["fp"] + m["fn"] - (1 - rec) * n_gt) / (rec * n_gt))
+                         if rec > 0 else 0.0)
             motp.append(m["motp"])
             mota = 1.0 - (m["ids"] + m["fp"] + m["fn"]) / n_gt
             if mota > best_mota:

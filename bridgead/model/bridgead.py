@@ -15,7 +15,7 @@ import torch
 from torch import nn
 
 from bridgead.model import geometry as geo
-from bridgead.model.backbone import ImageEncoder
+from bridgead.model.backbone import ImageEncoder, load_torchvision_resnet
 from bridgead.model.config import BridgeADConfig
 from bridgead.model.detection import DetectionDecoder
 from bridgead.model.instance_bank import InstanceBank
@@ -167,6 +167,15 @@ class BridgeAD(nn.Module):
             "motion_queries": motion_q,                # (B, N, M, T_mot, C)
             "plan_queries": plan_q,                    # (B, Mp, T_plan, C)
         }
+
+    def load_pretrained_backbone(self, source: str | dict[str, torch.Tensor]) -> None:
+        """Load a torchvision-format ResNet state dict (a path or the dict) into the backbone."""
+        state = source
+        if isinstance(source, str):
+            state = torch.load(source, map_location="cpu", weights_only=True)
+        if isinstance(state, dict) and "state_dict" in state:
+            state = state["state_dict"]
+        load_torchvision_resnet(self.encoder.backbone, state)
 
     def num_parameters(self) -> int:
         return sum(p.numel() for p in self.parameters())

@@ -86,8 +86,14 @@ def _scalar_losses(losses: dict[str, torch.Tensor]) -> dict[str, float]:
     return {k: float(v.detach()) for k, v in losses.items()}
 
 
-def _short(name: str) -> str:
-    return name.replace("loss_", "").replace("_loss", "")
+def _postfix(losses: dict[str, float], stage: int) -> dict[str, str]:
+    """The loss terms the bar shows: the per-task sums (det, map, motion, plan) and total,
+    or every term when the model reports no sums; stage 1 omits motion and planning."""
+    groups = [k for k in ("det", "map", "motion", "plan", "total") if k in losses]
+    keys = groups or list(losses)
+    if stage == 1:
+        keys = [k for k in keys if not k.startswith(("motion", "plan"))]
+    return {k: f"{losses[k]:.3g}" for k in keys}
 
 
 class Trainer:
@@ -205,8 +211,7 @@ class Trainer:
                 if bar is not None:
                     bar.update(1)
                     if last:
-                        bar.set_postfix({_short(k): f"{v:.3g}" for k, v in last.items()}
-                                        | {"skip": counters["skipped"]}, refresh=False)
+                        bar.set_postfix(_postfix(last, stage) | {"skip": counters["skipped"]}, refresh=False)
                 done = step + 1
                 limit = opts.time_limit_s
                 out_of_time = limit is not None and time.perf_counter() - started > limit

@@ -32,9 +32,11 @@ class GenerateOptions:
     torch_threads: int = 1
     progress: bool = True
     max_duration_s: float | None = None        # shorter scenes (tests, smoke runs)
+    speed_range: tuple[float, float] = (5.0, 17.0)   # ego speed, m/s
 
     def manifest(self) -> dict:
         return {"seed": self.seed, "max_duration_s": self.max_duration_s,
+                "speed_range": [float(v) for v in self.speed_range],
                 "render_size": list(self.render_size), "store_size": list(self.store_size),
                 "jpeg_quality": self.jpeg_quality, "generator": "campaigns.datagen", "format_version": 1}
 
@@ -83,7 +85,7 @@ def generate_one(index: int, opts: GenerateOptions) -> dict:
     from campaigns.datagen.scenes import clip_to_world, sample_scene
 
     t0 = time.perf_counter()
-    scene = clip_to_world(sample_scene(index, opts.seed))
+    scene = clip_to_world(sample_scene(index, opts.seed, opts.speed_range))
     if opts.max_duration_s is not None:
         scene.duration = min(scene.duration, opts.max_duration_s)
     rec = record_scene(scene, RecordOptions(render_size=opts.render_size, store_size=opts.store_size,

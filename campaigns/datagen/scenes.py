@@ -127,13 +127,16 @@ def _lane_traffic(rng, n: int, s_lo: float, s_hi: float, speed: float, lane_l: f
     return [_moving(_vehicle(rng), s, lane_l, speed, t_end) for s in sorted(starts)]
 
 
-def sample_scene(index: int, seed: int) -> SceneSpec:
-    """Scene `index` of a dataset generated with `seed` (same inputs, same scene)."""
+def sample_scene(index: int, seed: int, speed_range: tuple[float, float] = (5.0, 17.0)) -> SceneSpec:
+    """Scene `index` of a dataset generated with `seed` (same inputs, same scene).
+
+    speed_range: the ego's initial and cruise speed is uniform in it, m/s (the shipped
+    campaigns drive at 9-17 m/s)."""
     rng = np.random.default_rng([seed, index, 0x5CE])
     world, route = WORLD_ROUTES[int(rng.integers(len(WORLD_ROUTES)))]
     from campaigns.world_adapter import route_length
 
-    v = float(rng.uniform(5.0, 14.0))
+    v = float(rng.uniform(*speed_range))
     length = route_length(world, route)
     duration = min(SCENE_SECONDS, (length - ROUTE_END_MARGIN_M - PLAN_HORIZON_S * v) / v)
     duration = float(max(6.0, math.floor(duration * 2) / 2))

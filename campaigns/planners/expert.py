@@ -40,6 +40,7 @@ class ExpertConfig:
     headway_s: float = 0.6           # s, extra following margin per m/s of closing speed
     max_lat_accel: float = 3.0       # m/s^2, sets the speed through bends and turns
     curve_decel: float = 1.5         # m/s^2, slowing down ahead of a bend
+    steer_brake_decel: float = 5.0   # m/s^2, hardest braking while changing lane (one of decels)
     horizon_s: float = 6.0           # s, the predicted motion's length (T_MOT * 0.5)
     dt: float = 0.1                  # s, profile integration step
     max_accel: float = 1.5           # m/s^2, back to cruise
@@ -48,7 +49,7 @@ class ExpertConfig:
     comfort_change_s: float = 3.2    # s, a lane change at cruise
     evasive_change_s: float = 2.1    # s, an evasive swerve (about 5 m/s^2 peak lateral at 3.5 m)
     min_change_m: float = 14.0       # m, shortest lateral manoeuvre
-    boundary_clearance: float = 0.35  # m, between ego side and a road boundary
+    boundary_clearance: float = 0.15  # m, between ego side and a road boundary
     # Costs (units: m/s^2 of braking).
     stop_cost: float = 3.0           # coming to a standstill behind something
     off_lane_cost: float = 0.6       # per lane width away from the reference lane, per plan
@@ -81,6 +82,8 @@ class ExpertPlanner:
     def reset(self) -> None:
         self._cruise: float | None = None
         self._target_l = 0.0
+        # The last plan's lateral profile: (anchor world xy (2,), l0, dl0, target l, length).
+        self._prev_lateral: tuple | None = None
         self.last_choice: dict | None = None   # for logging and tests
 
     # ------------------------------------------------------------------ scene
@@ -208,8 +211,7 @@ class ExpertPlanner:
         frame = RouteFrame(observation.route)
         pos, yaw = ego_pose(observation)
         s0, l0 = (float(x) for x in frame.project(pos))
-        dl0 = float(np.clip(np.tan(np.arctan2(np.sin(yaw - frame.heading(s0)),
-                                              np.cos(yaw - frame.heading(s0)))), -0.3, 0.3))
+        dl0 = self._previous_slope(frame, s0)
         tracks = self._actor_tracks(observation, frame)
         bounds = self._boundaries(observation)
         s_prof = self._profiles(v0, cruise, self._speed_limit(frame, s0, cruise), s0)   # (O, T+1)
@@ -217,11 +219,18 @@ class ExpertPlanner:
 
         candidates = []
         targets = [self._target_l] + [o for o in c.lane_offsets if abs(o - self._target_l) > 0.1]
+        if min(abs(l0 - t) for t in targets) > 0.5:
+            targets.append(l0)   # braking straight from where it is (emergencies mid-manoeuvre)
         for lt in targets:
             lengths = [(max(c.min_change_m, v_ref * c.comfort_change_s), False)]
             if abs(lt - l0) > 0.5:
                 lengths.append((max(c.min_change_m, v_ref * c.evasive_change_s), True))
             for length, evasive in lengths:
+                # Mid-manoeuvre the profile starts sloped: a length beyond 2.5 |dl| / |slope|
+                # would overshoot the target lane (Hermite quintic), so shorten it.
+                if dl0 * (lt - l0) > 1e-6:
+                    length = float(np.clip(2.5 * abs(lt - l0) / abs(dl0), c.min_change_m, length))
+
                 def lpath(s, lt=lt, length=length):
                     return _quintic(s, s0, l0, dl0, lt, length)
                 if bounds is not None:
@@ -238,8 +247,9 @@ class ExpertPlanner:
                     v_end = np.diff(s_prof[opt, -2:])[0] / c.dt
                     if opt and v_end < 0.5:
                         cost += c.stop_cost
-                else:   # nothing is clear: brake as hard as possible on the latest-conflict path
-                    opt = len(c.decels)
+                else:   # nothing is clear: brake as hard as possible on the latest-conflict path,
+                    # less hard while also steering (the tyres' friction circle)
+                    opt = len(c.decels) if abs(lt - l0) < 0.5 else 1 + c.decels.index(c.steer_brake_decel)
                     cost = c.collision_cost - first.max() * c.dt
                 cost += c.off_lane_cost * abs(lt) / 3.5
                 if lt > 1.75:
@@ -256,6 +266,7 @@ class ExpertPlanner:
                 return _quintic(s, s0, l0, dl0, self._target_l, keep_len)
             candidates.append((c.collision_cost, self._target_l, 0.0, len(c.decels), lpath))
         cost, lt, length, opt, lpath = min(candidates, key=lambda x: x[0])
+        self._prev_lateral = (pos.copy(), l0, dl0, lt, max(length, 1.0))
         self._target_l = lt
         self.last_choice = {"target_l": lt, "length": length, "option": opt, "cost": cost}
 
@@ -263,3 +274,14 @@ class ExpertPlanner:
         s_wp = s0 + np.interp(PLAN_TIMES, times, s_prof[opt])                # (T_PLAN,)
         world = frame.position(s_wp, lpath(s_wp))
         return Plan(trajectory=world_to_ego(observation.ego2world, world))
+
+    def _previous_slope(self, frame: RouteFrame, s0: float) -> float:
+        """dl/ds of the previous plan at s0. The new lateral profile starts with the slope
+        the planner intended, not with the car's measured heading: feeding the tracking
+        error back into the plan makes the car drift outwards in bends."""
+        if self._prev_lateral is None:
+            return 0.0
+        anchor, l0, dl0, lt, length = self._prev_lateral
+        s_anchor = float(frame.project(anchor)[0])
+        ends = _quintic(np.array([s0 - 0.25, s0 + 0.25]), s_anchor, l0, dl0, lt, length)
+        return float(np.clip((ends[1] - ends[0]) / 0.5, -0.3, 0.3))

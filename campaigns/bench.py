@@ -1,0 +1,96 @@
+"""The `campaigns` section of `bridgead bench`: closed-loop speed and campaign throughput.
+
+Figures (medians over repeated runs; `quick` repeats less):
+- closed_loop_wall_per_sim_s_expert: wall seconds per simulated second of the full loop
+  (physics 500 Hz, MPC 20 Hz, expert 2 Hz with ground truth, no rendering);
+- closed_loop_wall_per_sim_s_expert_render: the same loop also rendering the six cameras
+  at every planning step (what any camera model pays besides its own forward pass);
+- closed_loop_wall_per_sim_s_bridgead: the loop with the BridgeAD planner (cpu config; the
+  shipped checkpoint when there is one, else untrained weights, which cost the same);
+- closed_loop_wall_per_sim_s: the bridgead figure where the model is available, else the
+  expert_render one (closed_loop_planner says which);
+- ncap_*: throughput of campaigns/ncap.yaml with the expert, estimated from a subset (one
+  run of every k-th scenario, each run with its no_action reference) driven through the
+  real executor with 1 and 2 worker processes: total = wall per run x runs of the file.
+"""
+
+from __future__ import annotations
+
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+from campaigns.jobs import plan_jobs
+from campaigns.planners.expert import ExpertPlanner
+from campaigns.runner import RunOptions, draw_jitter, simulate
+from campaigns.schema import load_campaign
+
+NCAP = Path(__file__).resolve().parent / "ncap.yaml"
+LOOP_SCENARIO = "stationary-car-straight"
+
+
+class _RenderingExpert(ExpertPlanner):
+    needs_images = True
+
+
+def _loop_wall_per_sim_s(campaign, planner, repeats: int) -> float:
+    sc = campaign.scenario(LOOP_SCENARIO)
+    job = next(j for j in plan_jobs(campaign) if j.scenario_id == sc.id)
+    ratios = []
+    for _ in range(repeats):
+        res = simulate(campaign, sc, draw_jitter(sc, job.seed, 0), planner, time.perf_counter() + 3600)
+        ratios.append(res.wall_s / res.sim_time)
+    return statistics.median(ratios)
+
+
+def _bridgead_planner():
+    try:
+        from bridgead.adapter import DEFAULT_CHECKPOINT, BridgeADPlanner
+    except ImportError:
+        return None, "missing"
+    if DEFAULT_CHECKPOINT.is_file():
+        return BridgeADPlanner(num_threads=2), "shipped checkpoint"
+    return BridgeADPlanner(num_threads=2, allow_random_init=True), "untrained weights (same cost)"
+
+
+def _throughput(campaign, workers: int, every: int) -> tuple[float, int]:
+    from campaigns.executors import run_local
+    from campaigns.store import ResultsStore
+    jobs = [j for j in plan_jobs(campaign) if j.run_index == 0][::every]
+    with tempfile.TemporaryDirectory() as tmp, ResultsStore(tmp) as store:
+        start = time.perf_counter()
+        run_local(jobs, campaign, RunOptions(keep_trajectory=False), store, workers=workers)
+        wall = time.perf_counter() - start
+        errors = sum(1 for r in store.rows() if r["status"] != "ok")
+    if errors:
+        raise RuntimeError(f"{errors} of {len(jobs)} benchmark runs failed")
+    return wall / len(jobs), len(jobs)
+
+
+def section(quick: bool) -> dict:
+    from campaigns.executors import prepare_process
+    prepare_process(1)
+    ncap = load_campaign(NCAP).with_overrides(planner="expert")
+    short = ncap.model_copy(update={"duration_s": 4.0 if quick else 8.0})
+    repeats = 1 if quick else 3
+    out: dict = {}
+    out["closed_loop_wall_per_sim_s_expert"] = _loop_wall_per_sim_s(short, ExpertPlanner(), repeats)
+    out["closed_loop_wall_per_sim_s_expert_render"] = _loop_wall_per_sim_s(short, _RenderingExpert(), repeats)
+    planner, how = _bridgead_planner()
+    if planner is not None:
+        out["closed_loop_wall_per_sim_s_bridgead"] = _loop_wall_per_sim_s(short, planner, repeats)
+        out["closed_loop_wall_per_sim_s"] = out["closed_loop_wall_per_sim_s_bridgead"]
+        out["closed_loop_planner"] = f"bridgead cpu config, {how}"
+    else:
+        out["closed_loop_wall_per_sim_s"] = out["closed_loop_wall_per_sim_s_expert_render"]
+        out["closed_loop_planner"] = "expert with six-camera rendering (bridgead adapter missing)"
+    total = len(plan_jobs(ncap))
+    every = 6 if quick else 3
+    for workers in (1, 2):
+        per_run, n = _throughput(ncap, workers, every)
+        out[f"ncap_wall_s_per_run_{workers}_workers"] = per_run
+        out[f"ncap_est_wall_s_{workers}_workers"] = per_run * total
+    out["ncap_runs"] = total
+    out["ncap_subset_runs"] = n
+    return out

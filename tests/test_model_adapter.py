@@ -1,0 +1,85 @@
+"""BridgeADPlanner: the Planner protocol, resizing with K scaled, memory across frames, reset."""
+
+import numpy as np
+import pytest
+import torch
+from model_rig import intrinsics, observation, one_torch_thread  # noqa: F401
+
+from bridgead.adapter import BridgeADPlanner
+from bridgead.interface import CAMERA_NAMES, Planner
+from bridgead.model.config import get_config
+from bridgead.model.geometry import scale_intrinsics
+
+CFG = get_config("cpu", image_height=64, image_width=128)
+
+
+def make(**kw) -> BridgeADPlanner:
+    return BridgeADPlanner(config=CFG, allow_random_init=True, seed=5, **kw)
+
+
+def run(planner: BridgeADPlanner, frames, size=(704, 256)):
+    return [planner.plan(observation(f, size=size)) for f in frames]
+
+
+def test_protocol_and_aux_outputs():
+    planner = make(score_threshold=0.0, num_threads=2)
+    assert isinstance(planner, Planner) and planner.name == "bridgead" and planner.privileged is False
+    planner.reset()
+    plan = run(planner, [0, 1])[-1]
+    assert torch.get_num_threads() == 2
+    plan.validate()
+    aux = plan.aux
+    n = CFG.num_queries
+    assert aux.boxes.shape == (n, 7) and aux.box_scores.shape == (n,) and len(aux.box_classes) == n
+    assert aux.track_ids.shape == (n,) and aux.motion.shape == (n, 6, 12, 2)
+    assert np.allclose(aux.motion_scores.sum(axis=1), 1.0)
+    assert aux.plan_modes.shape == (18, 6, 2) and aux.plan_scores.shape == (18,)
+    # command STRAIGHT (NeuroNCAP index 2) selects among modes 12..17, and the trajectory is that mode
+    assert 12 <= aux.chosen_mode < 18
+    assert np.array_equal(plan.trajectory, aux.plan_modes[aux.chosen_mode])
+    assert len(aux.map_polylines) == len(aux.map_classes) == len(aux.map_scores) == CFG.num_map_queries
+    assert aux.map_polylines[0].shape == (CFG.map_points, 2)
+
+
+def test_threshold_filters_aux():
+    plan = run(make(score_threshold=0.99), [0])[0]
+    assert plan.aux.boxes.shape[1] == 7 and len(plan.aux.box_classes) == plan.aux.boxes.shape[0]
+    assert np.all(plan.aux.box_scores >= 0.99)
+
+
+def test_reproducible_and_reset_clears_memory():
+    a, b = make(), make()
+    first = run(a, [0, 1, 2])
+    again = run(b, [0, 1, 2])
+    for p, q in zip(first, again, strict=True):
+        assert np.array_equal(p.trajectory, q.trajectory)
+    a.reset()
+    after_reset = run(a, [0])[0]
+    assert np.array_equal(after_reset.trajectory, first[0].trajectory)
+    # the history matters: frame 2 planned with memory differs from frame 2 planned fresh
+    a.reset()
+    fresh = run(a, [2])[0]
+    assert not np.allclose(fresh.trajectory, first[2].trajectory)
+
+
+def test_images_are_resized_and_k_scaled():
+    # an observation already at the model's size skips the resize; both paths must run
+    small = run(make(), [0], size=(CFG.image_width, CFG.image_height))[0]
+    small.validate()
+    x = make().prepare(observation(0, size=(704, 256)))
+    assert x[0].shape == (1, 6, 3, CFG.image_height, CFG.image_width)
+    assert torch.allclose(x[1][0, 0], torch.as_tensor(scale_intrinsics(intrinsics(704, 256), (704, 256),
+                                                                       (128, 64)), dtype=torch.float32))
+    assert len(CAMERA_NAMES) == x[0].shape[1]
+
+
+@pytest.mark.parametrize("point", [(0.3, -0.2, 5.0), (-1.0, 0.5, 12.0)])
+def test_scaled_k_projects_to_the_resized_pixel(point):
+    k = intrinsics(704, 256)
+    ks = scale_intrinsics(k, (704, 256), (128, 64))
+    p = np.array(point)
+    u, v = (k @ p)[:2] / p[2]
+    us, vs = (ks @ p)[:2] / p[2]
+    # OpenCV pixel centres: a pixel at u in the source lies at (u + 0.5) * s - 0.5 in the target
+    assert us == pytest.approx((u + 0.5) * 128 / 704 - 0.5)
+    assert vs == pytest.approx((v + 0.5) * 64 / 256 - 0.5)

@@ -1,0 +1,107 @@
+"""Checkpoint round trip (weights_only readable) and clear errors on mismatches."""
+
+import pytest
+import torch
+from model_rig import model_inputs, observation, one_torch_thread  # noqa: F401
+
+import bridgead.adapter as adapter_module
+from bridgead.adapter import BridgeADPlanner
+from bridgead.model.backbone import ResNet, load_torchvision_resnet
+from bridgead.model.bridgead import BridgeAD
+from bridgead.model.checkpoint import load_checkpoint, save_checkpoint
+from bridgead.model.config import apply_ablation, get_config
+
+CFG = get_config("cpu", image_height=64, image_width=128)
+
+
+@pytest.fixture(scope="module")
+def saved(tmp_path_factory):
+    torch.manual_seed(3)
+    model = BridgeAD(CFG).eval()
+    path = save_checkpoint(tmp_path_factory.mktemp("ckpt") / "m.pt", model, {"steps": 7, "note": "test"})
+    return model, path
+
+
+def test_round_trip_gives_identical_outputs(saved):
+    model, path = saved
+    raw = torch.load(path, weights_only=True)
+    assert raw["config"]["name"] == "cpu" and raw["meta"]["steps"] == 7
+    loaded, meta = load_checkpoint(path, CFG)
+    assert meta == {"steps": 7, "note": "test"}
+    assert loaded.config == CFG
+    with torch.no_grad():
+        for frame in range(2):
+            x = model_inputs(CFG, frame=frame)
+            a, b = model(**x), loaded(**x)
+            assert torch.equal(a["plan"], b["plan"]) and torch.equal(a["boxes"], b["boxes"])
+
+
+def test_config_mismatch_names_the_fields(saved):
+    _, path = saved
+    with pytest.raises(ValueError, match="his_mot: expected False"):
+        load_checkpoint(path, apply_ablation(CFG, "no_hismot"))
+    with pytest.raises(ValueError, match="image_height"):
+        load_checkpoint(path, get_config("cpu"))
+    with pytest.raises(ValueError, match="embed_dims"):
+        BridgeADPlanner(checkpoint=path, config="paper")
+
+
+def test_tampered_or_foreign_files_are_rejected(saved, tmp_path):
+    model, path = saved
+    raw = torch.load(path, weights_only=True)
+    del raw["model"]["planning.head.step.0.weight"]
+    raw["model"]["encoder.fpn.lateral.0.weight"] = torch.zeros(1, 1, 1, 1)
+    torch.save(raw, tmp_path / "bad.pt")
+    with pytest.raises(ValueError, match=r"missing \['planning.head.step.0.weight'\].*wrong shape"):
+        load_checkpoint(tmp_path / "bad.pt")
+    torch.save({"weights": 1}, tmp_path / "foreign.pt")
+    with pytest.raises(ValueError, match="not a BridgeAD checkpoint"):
+        load_checkpoint(tmp_path / "foreign.pt")
+    (tmp_path / "junk.pt").write_bytes(b"not a checkpoint")
+    with pytest.raises(ValueError, match="not a readable"):
+        load_checkpoint(tmp_path / "junk.pt")
+    with pytest.raises(FileNotFoundError):
+        load_checkpoint(tmp_path / "absent.pt")
+
+
+def test_adapter_refuses_random_weights_unless_asked(monkeypatch, tmp_path, saved):
+    monkeypatch.setattr(adapter_module, "DEFAULT_CHECKPOINT", tmp_path / "bridgead_cpu.pt")
+    with pytest.raises(ValueError, match="no BridgeAD checkpoint given and no shipped default"):
+        BridgeADPlanner()
+    planner = BridgeADPlanner(allow_random_init=True)
+    assert planner.metadata["random_init"]
+    # a shipped default is picked up when present
+    _, path = saved
+    (tmp_path / "bridgead_cpu.pt").write_bytes(path.read_bytes())
+    planner = BridgeADPlanner(config=None)
+    assert planner.checkpoint == tmp_path / "bridgead_cpu.pt" and planner.config == CFG
+    plan = planner.plan(observation(0))
+    plan.validate()
+
+
+def test_torchvision_resnet_state_dict_loads():
+    # torchvision's resnet18 layout: the names and shapes of its state dict
+    net = ResNet("basic", (2, 2, 2, 2), (64, 128, 256, 512), 64)
+    state = {k: torch.randn_like(v) if v.is_floating_point() else v for k, v in net.state_dict().items()}
+    state["fc.weight"], state["fc.bias"] = torch.zeros(1000, 512), torch.zeros(1000)
+    other = ResNet("basic", (2, 2, 2, 2), (64, 128, 256, 512), 64)
+    load_torchvision_resnet(other, state)
+    assert torch.equal(other.layer3[1].conv2.weight, state["layer3.1.conv2.weight"])
+    with pytest.raises(ValueError, match="does not match"):
+        load_torchvision_resnet(ResNet("basic", (1, 1, 1, 1), (16, 32, 64, 96), 16), state)
+
+
+def test_backbone_names_and_shapes_follow_torchvision():
+    # a few entries of torchvision's resnet18 / resnet50 state dicts (stride on the 3x3 conv)
+    net18 = ResNet("basic", (2, 2, 2, 2), (64, 128, 256, 512), 64)
+    r18 = {k: tuple(v.shape) for k, v in net18.state_dict().items()}
+    assert r18["conv1.weight"] == (64, 3, 7, 7)
+    assert r18["layer2.0.downsample.0.weight"] == (128, 64, 1, 1)
+    assert "layer1.0.downsample.0.weight" not in r18
+    paper = get_config("paper")
+    r50 = ResNet(paper.backbone_block, paper.backbone_layers, paper.backbone_widths,
+                 paper.stem_width).state_dict()
+    assert tuple(r50["layer1.0.downsample.0.weight"].shape) == (256, 64, 1, 1)
+    assert tuple(r50["layer2.0.conv2.weight"].shape) == (128, 128, 3, 3)
+    assert tuple(r50["layer4.2.conv3.weight"].shape) == (2048, 512, 1, 1)
+    assert "layer4.2.bn3.num_batches_tracked" in r50 and len(r50) == 320 - 2   # torchvision's 320 less fc
