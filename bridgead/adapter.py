@@ -17,14 +17,18 @@ from bridgead.interface import ACTOR_CLASSES, CAMERA_NAMES, MAP_CLASSES, Observa
 from bridgead.model import geometry as geo
 from bridgead.model.bridgead import BridgeAD
 from bridgead.model.checkpoint import load_checkpoint
-from bridgead.model.config import BridgeADConfig, apply_ablation, get_config
+from bridgead.model.config import ABLATIONS, BridgeADConfig, apply_ablation, get_config
 
+ABLATION_FIELDS = frozenset(field for change in ABLATIONS.values() for field in change)
 DEFAULT_CHECKPOINT = Path(__file__).resolve().parent / "checkpoints" / "bridgead_cpu.pt"
 
 
 class BridgeADPlanner:
     """Planner adapter. `config`: "cpu" | "paper" | a BridgeADConfig | None (the checkpoint's own).
 
+    A checkpoint must match `config` (ValueError naming the fields otherwise); with a config
+    name, its ablation switches may differ (an ablation checkpoint runs as trained) unless
+    `ablation` is given, which then must match too.
     checkpoint None loads the shipped default (bridgead/checkpoints/bridgead_cpu.pt) for
     the cpu configuration; without one it raises unless allow_random_init=True (tests).
     Aux outputs keep boxes and map elements whose score is at least `score_threshold`.
@@ -50,7 +54,10 @@ class BridgeADPlanner:
         if checkpoint is None and (cfg is None or cfg.name == "cpu") and DEFAULT_CHECKPOINT.is_file():
             checkpoint = DEFAULT_CHECKPOINT
         if checkpoint is not None:
-            self.model, self.metadata = load_checkpoint(checkpoint, cfg, self.device)
+            # A named base config accepts a checkpoint trained with ablation switches off (the
+            # checkpoint's switches are used); sizes and everything else must match.
+            ignore = ABLATION_FIELDS if isinstance(config, str) and ablation is None else frozenset()
+            self.model, self.metadata = load_checkpoint(checkpoint, cfg, self.device, ignore)
             self.checkpoint = Path(checkpoint)
         elif allow_random_init:
             if cfg is None:
@@ -85,11 +92,7 @@ class BridgeADPlanner:
             img = np.asarray(obs.images[cam])
             if img.ndim != 3 or img.shape[2] != 3:
                 raise ValueError(f"image {cam} has shape {img.shape}, expected (H, W, 3)")
-            t = torch.from_numpy(np.ascontiguousarray(img)).permute(2, 0, 1).float()[None] / 255.0
-            if (img.shape[1], img.shape[0]) != dst:
-                t = F.interpolate(t, size=(dst[1], dst[0]), mode="bilinear", align_corners=False,
-                                  antialias=True)
-            images.append(t[0])
+            images.append(torch.from_numpy(np.ascontiguousarray(img)).permute(2, 0, 1))
             K, c2e = obs.calibration[cam]
             K = np.asarray(K, dtype=np.float64)
             if K.shape != (3, 3) or np.asarray(c2e).shape != (4, 4):
@@ -101,13 +104,29 @@ class BridgeADPlanner:
         if not np.all(np.isfinite(status)):
             raise ValueError("ego state contains NaN or infinite values")
         dev = self.device
-        return (torch.stack(images)[None].to(dev),
+        return (self._resize(images, dst).to(dev),
                 torch.as_tensor(np.stack(intrinsics), dtype=torch.float32, device=dev)[None],
                 torch.as_tensor(np.stack(cam2ego), dtype=torch.float32, device=dev)[None],
                 torch.as_tensor(np.asarray(obs.ego2world, dtype=np.float64), device=dev)[None],
                 torch.tensor([float(obs.timestamp)], dtype=torch.float64, device=dev),
                 torch.as_tensor(status, device=dev)[None],
                 torch.tensor([obs.command.neuroncap_index], dtype=torch.long, device=dev))
+
+    @staticmethod
+    def _resize(images: list[torch.Tensor], dst: tuple[int, int]) -> torch.Tensor:
+        """(3, H_i, W_i) uint8 per camera -> (1, Cam, 3, H, W) float in [0, 1] at dst (W, H)."""
+        out = []
+        if len({tuple(t.shape) for t in images}) == 1:      # one call for all cameras of one size
+            groups = [torch.stack(images)]
+        else:
+            groups = [t[None] for t in images]
+        for batch in groups:
+            x = batch.float() / 255.0
+            if (x.shape[-1], x.shape[-2]) != dst:
+                x = F.interpolate(x, size=(dst[1], dst[0]), mode="bilinear", align_corners=False,
+                                  antialias=True)
+            out.append(x)
+        return torch.cat(out)[None]
 
     # --- plan ---------------------------------------------------------------------------
     @torch.no_grad()

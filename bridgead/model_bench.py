@@ -127,11 +127,12 @@ def _run(call: str) -> dict:
 
 def section(quick: bool) -> dict:
     frames = 10 if quick else 50
+    paper_frames, paper_warmup = (1, 1) if quick else (5, 1)
     load_before = os.getloadavg()[0]
     cpu = _run(f"measure('cpu', 'cpu', {CPU_THREADS}, {frames}, 3)")
     cpu1 = _run(f"measure('cpu', 'cpu', 1, {frames}, 3)")
-    train = _run(f"train_step_ms({CPU_THREADS}, {5 if quick else 20})")
-    paper = _run(f"measure('paper', 'cpu', {CPU_THREADS}, {2 if quick else 5}, 1)")
+    train = _run(f"train_step_ms({CPU_THREADS}, {3 if quick else 20})")
+    paper = _run(f"measure('paper', 'cpu', {CPU_THREADS}, {paper_frames}, {paper_warmup})")
     figures: dict[str, object] = {
         "model_cpu_ms": round(cpu["ms_p50"], 2),
         "model_cpu_ms_1thread": round(cpu1["ms_p50"], 2),

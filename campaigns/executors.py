@@ -36,7 +36,6 @@ def prepare_process(torch_threads: int) -> None:
     """What every process that renders and may run torch does first."""
     os.environ.setdefault("MUJOCO_GL", "egl")
     os.environ["BRIDGEAD_TORCH_THREADS"] = str(torch_threads)
-    os.environ.setdefault("OMP_NUM_THREADS", str(torch_threads))
     import torch
     import torch._dynamo  # noqa: F401  (before any EGL context: DESIGN.md, known pitfalls)
     torch.set_num_threads(torch_threads)
@@ -111,6 +110,10 @@ def run_local(jobs: list[RunJob], campaign: Campaign, options: RunOptions, store
                 on_row(row)
         return len(jobs)
 
+    # BLAS thread counts change floating-point results; spawned workers inherit these
+    # before they import numpy, so every worker computes alike whatever the machine.
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[var] = str(options.torch_threads)
     ctx = mp.get_context("spawn")
     queue = list(jobs)[::-1]          # pop() from the end: file order
     deaths: dict[RunJob, int] = {}

@@ -122,7 +122,9 @@ def run_ray(jobs: list[RunJob], campaign: Campaign, options: RunOptions, store: 
     ray = _import_ray()
     started = connect(address, options)
     try:
-        remote = ray.remote(num_cpus=1, max_retries=max_retries, retry_exceptions=False)(_run_one)
+        # A run uses one core for physics and rendering plus its torch threads' worth.
+        cpus = max(1, int(options.torch_threads))
+        remote = ray.remote(num_cpus=cpus, max_retries=max_retries, retry_exceptions=False)(_run_one)
         campaign_ref, options_ref = ray.put(campaign), ray.put(options)
         pending = {remote.remote(campaign_ref, job, options_ref): job for job in jobs}
         recorded = 0

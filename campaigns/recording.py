@@ -137,8 +137,9 @@ class RerunRecorder:
         route_xy = np.array([route.position(float(si), 0.0) for si in s])
         rec.log("world/route", rr.LineStrips3D([_z(route_xy, 0.03)], colors=(90, 90, 255), radii=0.04),
                 static=True)
+        length, width, height, ahead = ego_body(world)
         rec.log("world/ego/footprint", rr.Boxes3D(
-            centers=[[world_ego_centre_ahead(), 0.0, 0.75]], half_sizes=[[4.5 / 2, 1.85 / 2, 0.75]],
+            centers=[[ahead, 0.0, height / 2]], half_sizes=[[length / 2, width / 2, height / 2]],
             colors=(0, 200, 255), fill_mode="solid"), static=True)
         rec.log("events/log", rr.TextLog(
             f"scenario {getattr(scenario, 'id', '?')} ({getattr(scenario, 'type', '?')}) on "
@@ -311,9 +312,13 @@ def encode_jpeg(image: np.ndarray, quality: int = JPEG_QUALITY) -> bytes:
     return buf.tobytes()
 
 
-def world_ego_centre_ahead() -> float:
-    """Footprint centre ahead of the rear axle, m, for the shipped car (4.5 m long, 0.85 m rear overhang)."""
-    return 4.5 / 2 - 0.85
+def ego_body(world: Any) -> tuple[float, float, float, float]:
+    """The ego car's length, width, height and footprint centre ahead of the rear axle, m."""
+    p = getattr(world, "params", None)
+    if p is None:
+        from worlds.vehicle import VehicleParams
+        p = VehicleParams()
+    return float(p.length), float(p.width), float(p.height), float(p.length / 2 - p.rear_overhang)
 
 
 def lateral_error(xy: np.ndarray, x: float, y: float) -> float:

@@ -99,6 +99,7 @@ class StanleyConfig(_Strict):
     k_gain: float = Field(1.0, gt=0.0, le=50.0)               # cross-track gain, 1/s
     k_soft_mps: float = Field(1.0, gt=0.0, le=20.0)           # softening speed
     k_yaw_rate: float = Field(0.0, ge=0.0, le=5.0)            # yaw-rate damping, s
+    curvature_feedforward: bool = True                        # add atan(L_eff kappa) of the path
     latency_comp_s: float = Field(0.0, ge=0.0, le=1.0)
     speed: SpeedPIDConfig = SpeedPIDConfig()
     tuned: dict[str, Any] = Field(default_factory=dict)       # figures reached by `bridgead tune`

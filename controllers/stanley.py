@@ -1,8 +1,8 @@
 """Stanley (Hoffmann et al. 2007, the DARPA Grand Challenge controller) with the PID speed loop.
 
 Steering = heading error + atan(k e / (k_soft + v)), e the cross-track error of the
-front axle from the path shifted forward by the wheelbase, plus optional yaw-rate
-damping against the path's yaw rate.
+front axle from the path the front axle follows, plus optional yaw-rate damping against
+the path's yaw rate and (by default) the feedforward steering of the path's curvature.
 """
 
 from __future__ import annotations
@@ -41,6 +41,10 @@ class Stanley(TrackerBase):
         s_front, cross, yaw_ref, i = project_polyline(front_xy, path.yaw, front_s, front)
         heading_error = float(wrap_angle(yaw_ref - yaw))
         steering = heading_error - math.atan2(c.k_gain * cross, c.k_soft_mps + v)
+        if c.curvature_feedforward:
+            # the steering that holds the path's curvature at the rear axle (Stanley has none of its own)
+            kappa_rear = float(np.interp(s_rear, path.s, path.kappa))
+            steering += math.atan((wb + veh.understeer_s2pm * v * v) * kappa_rear)
         if c.k_yaw_rate > 0.0:
             kappa = float(path.kappa[i])
             steering -= c.k_yaw_rate * (state.yaw_rate - v * kappa)

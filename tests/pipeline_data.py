@@ -67,6 +67,6 @@ def tiny_train_options(data: Path, out: Path, **changes):
     from bridgead.training import TrainOptions
 
     base = dict(data=data, out=out, config="cpu", seed=3, batch_size=1, stage1_steps=3, stage2_steps=6,
-                lr=1e-3, warmup_steps=1, checkpoint_every=100, progress=False, num_threads=2)
+                lr=1e-3, warmup_steps=1, checkpoint_every=100, progress=False, num_threads=1)
     base.update(changes)
     return TrainOptions(**base)

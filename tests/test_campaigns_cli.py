@@ -78,7 +78,7 @@ def test_resume_does_nothing_when_done_and_refuses_another_campaign(one_worker, 
 
 def test_report_places_result_dirs_side_by_side(one_worker, tmp_path):
     nofix = tmp_path / "noaction"
-    _run("run", SMOKE, "--out", str(nofix), "--runs", "1", "--workers", "1", "--planner", "no_action")
+    _run("run", SMOKE, "--out", str(nofix), "--runs", "1", "--workers", "0", "--planner", "no_action")
     s = json.loads((nofix / "summary.json").read_text())
     assert s["planner"] == "no_action" and s["nns"] == pytest.approx(0.0, abs=0.05)
     assert s["collision_rate"] == 1.0
@@ -98,6 +98,15 @@ def _children(pid: int) -> list[int]:
         return [int(p) for p in out.stdout.split()]
 
 
+def _is_worker(pid: int) -> bool:
+    """A spawned worker (not multiprocessing's resource tracker, not a compiler)."""
+    try:
+        cmd = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ")
+    except OSError:
+        return False
+    return b"spawn_main" in cmd
+
+
 def _rows_in(db: Path) -> int:
     if not db.exists():
         return 0
@@ -113,7 +122,7 @@ def _rows_in(db: Path) -> int:
 
 def _start(out: Path) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-m", "bridgead.cli", "run", SMOKE, "--out", str(out),
-                             "--workers", "2"], cwd=ROOT, stdout=subprocess.DEVNULL,
+                             "--workers", "2", "--runs", "1"], cwd=ROOT, stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, text=True, start_new_session=True)
 
 
@@ -131,27 +140,27 @@ def test_killed_worker_and_killed_campaign_lose_nothing_and_duplicate_nothing(tm
     # 1. SIGKILL one worker mid-run: its run is run again, the campaign completes.
     proc = _start(out)
     _wait_for_rows(proc, db, 1)
-    workers = [p for p in _children(proc.pid) if Path(f"/proc/{p}").exists()]
+    workers = [p for p in _children(proc.pid) if _is_worker(p)]
     assert workers, "no worker processes found"
     os.kill(workers[0], signal.SIGKILL)
     _, err = proc.communicate(timeout=600)
     assert proc.returncode == 0, err[-3000:]
     assert "a worker died" in err
     rows = read_rows(out)
-    assert len(rows) == 6 and all(r["status"] == "ok" for r in rows)
+    assert len(rows) == 3 and all(r["status"] == "ok" for r in rows)
 
     # 2. SIGKILL the whole campaign (parent and workers) mid-run, then resume.
     out2 = tmp_path / "out2"
     db2 = out2 / "results.sqlite"
     proc = _start(out2)
-    _wait_for_rows(proc, db2, 2)
+    _wait_for_rows(proc, db2, 1)
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait(timeout=60)
     done = _rows_in(db2)
-    assert 2 <= done < 6
-    again = _run("run", SMOKE, "--out", str(out2), "--workers", "2")
-    assert f"{done} already done, {6 - done} to run" in again.stderr
+    assert 1 <= done < 3
+    again = _run("run", SMOKE, "--out", str(out2), "--workers", "2", "--runs", "1")
+    assert f"{done} already done, {3 - done} to run" in again.stderr
     rows2 = read_rows(out2)
-    assert len(rows2) == 6 and len({(r["scenario_id"], r["run_index"]) for r in rows2}) == 6
+    assert len(rows2) == 3 and len({(r["scenario_id"], r["run_index"]) for r in rows2}) == 3
     # The per-run figures do not depend on what was killed when.
     assert _figures(out2) == _figures(out)

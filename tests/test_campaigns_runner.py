@@ -104,8 +104,10 @@ def test_expert_avoids_stationary_obstacles_and_drives_on(ncap_expert):
 
 
 def test_expert_keeps_cruising_on_control_runs(ncap_expert):
-    jobs = [j for j in plan_jobs(ncap_expert) if ncap_expert.scenario(j.scenario_id).type == "control"]
-    assert len(jobs) >= 5
+    # The non-trivial control scenarios (the empty straight roads add nothing but time).
+    wanted = ("control-traffic-other-lanes", "control-curve", "control-junction-left", "control-junction-right")
+    jobs = [j for j in plan_jobs(ncap_expert) if j.scenario_id in wanted]
+    assert len(jobs) == len(wanted)
     for job in jobs:
         row = execute_run(ncap_expert, job, RunOptions(keep_trajectory=False))
         assert row["status"] == "ok", row["error"]

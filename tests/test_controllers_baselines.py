@@ -126,3 +126,17 @@ def test_config_file_overrides_the_defaults(tmp_path):
     t = np.arange(0.0, 3.01, 0.5)
     tracker.step(dataclasses.replace(state), Reference(t=t, xy=np.stack([10 * t, 0 * t], axis=1)))
     assert tracker.last_info.status == "ok" and tracker.last_info.predicted_xy.shape == (13, 2)
+
+
+def test_the_same_plan_handed_again_is_not_rebuilt_but_a_new_one_is():
+    tracker = build_tracker("pure_pursuit")
+    state = VehicleState(0.0, 0.0, 0.0, 10.0)
+    tracker.reset(state)
+    t = np.arange(0.0, 3.01, 0.5)
+    xy = np.stack([10 * t, 0 * t], axis=1)
+    tracker.step(state, Reference(t=t, xy=xy))
+    first = tracker._path
+    tracker.step(dataclasses.replace(state, t=0.05), Reference(t=t.copy(), xy=xy.copy()))
+    assert tracker._path is first
+    tracker.step(dataclasses.replace(state, t=0.1), Reference(t=t + 0.5, xy=xy))
+    assert tracker._path is not first

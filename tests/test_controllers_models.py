@@ -96,3 +96,23 @@ def test_state_vector_uses_the_estimate_for_the_lagged_acceleration():
 def test_unknown_model_kind_is_rejected():
     with pytest.raises(ValueError, match="unknown model kind"):
         VehicleModel(PARAMS, "unicycle")
+
+
+def test_compiled_rollout_is_bitwise_identical_to_casadi(tmp_path, monkeypatch):
+    from controllers.casadi_codegen import FastFunction
+
+    monkeypatch.setenv("BRIDGEAD_CACHE", str(tmp_path))
+    model = VehicleModel(PARAMS, "kinematic")
+    model.rollout_function(0.1, 2, 3)
+    flat = model._functions[("rollout_flat", 0.1, 2, 3)]
+    fast = FastFunction(flat)
+    z0, _ = _point(model)
+    U = np.array([[0.01, 0.03, -0.02], [0.5, -1.0, 2.0]])
+    if not fast.wait(timeout=120):
+        pytest.skip("no C compiler here: the tracker stays on CasADi's evaluation")
+    assert fast.compiled and list(tmp_path.glob("casadi/*.so"))
+    compiled = fast(z0, U)[0]
+    reference = flat(z0, U).full()
+    assert np.array_equal(compiled, reference)
+    again = FastFunction(flat)            # a second user finds the cached library at once
+    assert again.compiled

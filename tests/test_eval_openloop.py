@@ -177,7 +177,7 @@ def _plans_on(world_name: str, actors, speed: float, frames: int = 4):
     from worlds import build_world
 
     assert DEFAULT_CHECKPOINT.is_file(), "the shipped checkpoint is missing"
-    planner = BridgeADPlanner(num_threads=2)
+    planner = BridgeADPlanner(num_threads=1)
     planner.reset()
     world = build_world(world_name, actors=actors, ego_speed=speed)
     try:

@@ -300,8 +300,8 @@ def test_bad_spec_is_rejected():
 
 def test_a_leased_node_refuses_a_second_run_until_released(node):
     server, _ = node
-    first = HttpPlanner([server.url])
-    second = HttpPlanner([server.url], lease_wait_s=0.0)
+    first = HttpPlanner([server.url], token="first")
+    second = HttpPlanner([server.url], lease_wait_s=0.0, token="second")
     first.reset()
     with pytest.raises(NodeError, match="busy"):
         second.reset()
@@ -315,7 +315,8 @@ def test_a_leased_node_refuses_a_second_run_until_released(node):
 
 def test_waiting_worker_gets_the_node_when_it_frees(node):
     server, _ = node
-    first, second = HttpPlanner([server.url]), HttpPlanner([server.url], lease_wait_s=10)
+    first = HttpPlanner([server.url], token="a")
+    second = HttpPlanner([server.url], lease_wait_s=10, token="b")
     first.reset()
     threading.Timer(0.5, first.close).start()
     start = time.monotonic()
@@ -325,21 +326,33 @@ def test_waiting_worker_gets_the_node_when_it_frees(node):
 
 def test_lease_lapses_when_holder_goes_quiet():
     with NodeServer(EchoPlanner(), lease_ttl_s=0.3) as server:
-        HttpPlanner([server.url]).reset()     # never released: a worker that died
-        late = HttpPlanner([server.url], lease_wait_s=3)
+        HttpPlanner([server.url], token="dead").reset()     # never released: a worker that died
+        late = HttpPlanner([server.url], lease_wait_s=3, token="late")
         late.reset()
         assert late.url == server.url
+
+
+def test_planners_of_one_process_share_its_lease(node):
+    # the runner builds a new planner for every run of a worker: the next run's planner
+    # must find the node still its own, not wait for the previous one's lease to lapse
+    server, _ = node
+    HttpPlanner([server.url], lease_wait_s=0.0).reset()
+    nxt = HttpPlanner([server.url], lease_wait_s=0.0)
+    nxt.reset()
+    assert nxt.url == server.url
+    nxt.close()
+    assert not server.node.leased
 
 
 def test_workers_spread_over_nodes():
     with NodeServer(EchoPlanner()) as a, NodeServer(EchoPlanner()) as b:
         urls = [a.url, b.url]
-        planners = [HttpPlanner(urls, lease_wait_s=0.0) for _ in range(2)]
+        planners = [HttpPlanner(urls, lease_wait_s=0.0, token=f"worker{i}") for i in range(2)]
         for p in planners:
             p.reset()
         assert {p.url for p in planners} == set(urls)
         with pytest.raises(NodeError, match="busy"):
-            HttpPlanner(urls, lease_wait_s=0.0).reset()
+            HttpPlanner(urls, lease_wait_s=0.0, token="third").reset()
         # a worker keeps its node for its next run
         kept = planners[0].url
         planners[0].reset()
@@ -348,7 +361,8 @@ def test_workers_spread_over_nodes():
 
 def test_a_waiting_worker_is_not_starved_by_a_busy_one(node):
     server, _ = node
-    busy, waiting = HttpPlanner([server.url], lease_wait_s=10), HttpPlanner([server.url], lease_wait_s=10)
+    busy = HttpPlanner([server.url], lease_wait_s=10, token="busy")
+    waiting = HttpPlanner([server.url], lease_wait_s=10, token="waiting")
     busy.reset()
     waiter = threading.Thread(target=waiting.reset)
     waiter.start()
@@ -421,7 +435,55 @@ def test_campaign_with_an_unreachable_node_records_clear_run_errors(tmp_path):
         sock.bind(("127.0.0.1", 0))
         port = sock.getsockname()[1]
     start = time.monotonic()
-    rows = _campaign_rows(tmp_path, f"{{name: http, urls: ['http://127.0.0.1:{port}'], timeout_s: 2}}", "dead")
+    spec = f"{{name: http, urls: ['http://127.0.0.1:{port}'], timeout_s: 2}}"
+    rows = _campaign_rows(tmp_path, spec, "dead")
     assert time.monotonic() - start < 60
     for row in rows.values():
         assert row["status"] == "error" and "unreachable" in row["error"] and str(port) in row["error"]
+
+
+def test_serve_command_starts_a_node_and_rejects_bad_options():
+    import subprocess
+    import sys
+    proc = subprocess.Popen([sys.executable, "-m", "bridgead.cli", "serve", "--planner", "constant_velocity",
+                             "--port", "0"], stderr=subprocess.PIPE, text=True)
+    try:
+        line = proc.stderr.readline()     # "bridgead serve: constant_velocity on http://127.0.0.1:PORT ..."
+        url = line.split(" on ", 1)[1].split()[0]
+        assert alive(url) == 200
+        client = HttpPlanner([url])
+        client.reset()
+        from campaigns.planners.simple import ConstantVelocityPlanner
+        obs = make_observation()
+        expected = ConstantVelocityPlanner().plan(obs).trajectory
+        np.testing.assert_array_equal(client.plan(obs).trajectory, expected)
+    finally:
+        proc.terminate()
+        proc.wait(timeout=10)
+    bad = subprocess.run([sys.executable, "-m", "bridgead.cli", "serve", "--port", "70000"],
+                         capture_output=True, text=True)
+    assert bad.returncode == 2 and "70000" in bad.stderr
+
+
+def test_bridgead_through_a_node_drives_exactly_like_in_process(tmp_path):
+    """The model behind `bridgead serve` (untrained weights, same seed) on the same run:
+    the driven trajectory is bit for bit the in-process one, with the rescore layer
+    reading the aux that came over the wire."""
+    from bridgead.adapter import BridgeADPlanner
+    from campaigns.runner import draw_jitter, simulate
+    from campaigns.safety import build_safety
+    from campaigns.schema import load_campaign
+    path = tmp_path / "c.yaml"
+    path.write_text(HTTP_CAMPAIGN.format(planner="{name: bridgead}"))
+    campaign = load_campaign(path)
+    scenario = campaign.scenarios[0]
+    draw = draw_jitter(scenario, 1, 0)
+    torch.set_num_threads(1)
+    local = simulate(campaign, scenario, draw, BridgeADPlanner(allow_random_init=True), float("inf"),
+                     safety=build_safety({"name": "rescore"}))
+    with NodeServer(BridgeADPlanner(allow_random_init=True)) as server:
+        remote = simulate(campaign, scenario, draw, HttpPlanner([server.url]), float("inf"),
+                          safety=build_safety({"name": "rescore"}))
+    assert np.array(local.ego_xy).shape == np.array(remote.ego_xy).shape
+    np.testing.assert_array_equal(np.array(local.ego_xy), np.array(remote.ego_xy))
+    assert local.collided == remote.collided

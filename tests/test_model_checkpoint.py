@@ -46,6 +46,17 @@ def test_config_mismatch_names_the_fields(saved):
         BridgeADPlanner(checkpoint=path, config="paper")
 
 
+def test_adapter_runs_an_ablation_checkpoint_under_its_base_config_name(tmp_path):
+    cfg = apply_ablation(get_config("cpu"), "no_mot2plan")
+    path = save_checkpoint(tmp_path / "abl.pt", BridgeAD(cfg), {})
+    planner = BridgeADPlanner(checkpoint=path, config="cpu")
+    assert planner.config.mot2plan is False
+    with pytest.raises(ValueError, match="mot2plan: expected True"):
+        BridgeADPlanner(checkpoint=path, config=get_config("cpu"))
+    with pytest.raises(ValueError, match="his_mot: expected False"):
+        BridgeADPlanner(checkpoint=path, config="cpu", ablation="no_hismot")
+
+
 def test_tampered_or_foreign_files_are_rejected(saved, tmp_path):
     model, path = saved
     raw = torch.load(path, weights_only=True)

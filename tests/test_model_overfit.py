@@ -50,4 +50,5 @@ def test_total_loss_falls_by_a_large_factor():
     with torch.no_grad():
         model(**frames[0][0])
         losses = model.loss(model(**frames[1][0]), frames[1][1])
-    assert float(losses["plan_reg"]) < 2.0 and float(losses["map_reg"]) < 0.1 and float(losses["det_reg"]) < 5.0
+    assert float(losses["plan_reg"]) < 2.0 and float(losses["map_reg"]) < 0.1
+    assert float(losses["det_reg"]) < 5.0

@@ -272,7 +272,8 @@ class PerceivingPlanner:
         aux = PlanAux(boxes=gt.boxes, box_scores=np.full(len(gt.boxes), 0.9), box_classes=list(gt.classes),
                       track_ids=gt.ids, motion=motion,
                       motion_scores=None if motion is None else np.ones((len(gt.boxes), 1)),
-                      plan_modes=np.stack(modes), plan_scores=np.linspace(0.9, 0.5, len(modes)), chosen_mode=0)
+                      plan_modes=np.stack(modes), plan_scores=np.linspace(0.9, 0.5, len(modes)),
+                      chosen_mode=0)
         return Plan(trajectory=modes[0], aux=aux)
 
 

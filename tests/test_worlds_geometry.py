@@ -110,3 +110,13 @@ def test_ground_truth_map_in_ego_frame():
     centre = [p for p, c in zip(gt.map_polylines, gt.map_classes, strict=True)
               if c == "lane_divider" and abs(p[0, 1] - 1.75) < 1e-6]
     assert centre, "the centre line is at y = +1.75 m in the ego frame at the start"
+
+
+@pytest.mark.parametrize("route", ["straight", "left", "right"])
+def test_ego_footprint_stays_on_the_road_along_junction_routes(route):
+    from controllers.interface import VehicleState
+    w = build_world("junction", route=route, render_size=None)
+    for s in np.arange(0.0, w.route.s_end - 5.0, 2.0):
+        p = w.route.position(s)
+        w.place_ego(VehicleState(float(p[0]), float(p[1]), w.route.heading_at(s), 0.0))
+        assert not w.is_offroad(), f"route {route} leaves the road at s = {s}"

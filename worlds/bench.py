@@ -45,7 +45,11 @@ def render_figures(repeats: int) -> dict:
     """Median ms per six-camera frame set, its split, the naive loop and the GL start-up."""
     os.environ.setdefault("MUJOCO_GL", "egl")
     from worlds import build_world
+    from worlds.render import preload_torch
 
+    t0 = time.perf_counter()
+    preload_torch()  # the renderer does this before its first GL context; timed on its own
+    torch_s = time.perf_counter() - t0
     world = build_world("junction", actors=_traffic(10), ego_speed=12.0, render_size=RENDER_SIZE)
     t0 = time.perf_counter()
     world.render()
@@ -80,7 +84,8 @@ def render_figures(repeats: int) -> dict:
         "render_update_scene_ms": 1000 * split.get("update_scene", 0.0) / repeats,
         "render_mjr_render_six_ms": 1000 * split.get("mjr_render", 0.0) / repeats,
         "render_read_pixels_ms": 1000 * split.get("read_pixels", 0.0) / repeats,
-        "render_first_frame_s": first,
+        "render_first_frame_s": first,          # GL context, upload, first frame
+        "render_torch_preload_s": torch_s,     # import torch, torch._dynamo (once per process)
         "render_size": f"{RENDER_SIZE[0]}x{RENDER_SIZE[1]}",
     }
 

@@ -32,18 +32,20 @@ class ContactMonitor:
         for i in range(len(actors)):
             bid = model.body(f"actor{i}").id
             self.actor_of[model.geom_bodyid == bid] = i
+        # Plain lists for the per-step scan (a handful of contacts: Python beats numpy here).
+        self._is_ego = self.is_ego.tolist()
+        self._actor_of = self.actor_of.tolist()
+        self._any_actor = len(actors) > 0
 
     def first_ego_actor_contact(self, data: mujoco.MjData) -> tuple[int, np.ndarray] | None:
         """(actor index, contact xy) of an ego-actor contact in the current contact list, or None."""
         n = data.ncon
-        if n == 0:
+        if n == 0 or not self._any_actor:
             return None
-        geoms = data.contact.geom[:n]  # (n, 2)
-        a1, a2 = self.actor_of[geoms[:, 0]], self.actor_of[geoms[:, 1]]
-        e1, e2 = self.is_ego[geoms[:, 0]], self.is_ego[geoms[:, 1]]
-        hit = (e1 & (a2 >= 0)) | (e2 & (a1 >= 0))
-        if not hit.any():
-            return None
-        k = int(np.flatnonzero(hit)[0])
-        actor = int(a2[k] if a2[k] >= 0 else a1[k])
-        return actor, np.array(data.contact.pos[k][:2])
+        is_ego, actor_of = self._is_ego, self._actor_of
+        for k, (g1, g2) in enumerate(data.contact.geom[:n].tolist()):
+            if is_ego[g1] and actor_of[g2] >= 0:
+                return actor_of[g2], np.array(data.contact.pos[k][:2])
+            if is_ego[g2] and actor_of[g1] >= 0:
+                return actor_of[g1], np.array(data.contact.pos[k][:2])
+        return None

@@ -51,7 +51,8 @@ class RigRenderer:
         self.scene = mujoco.MjvScene(model, maxgeom=2000)
         self.option = mujoco.MjvOption()
         self.option.geomgroup[3] = 0  # collision-only geoms (tyre spheres, actor boxes) stay hidden
-        self.context = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150)
+        # The smallest font: no text is drawn, and the 150 % font took 0.3 s to build per world.
+        self.context = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_50)
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self.context)
         self.cameras = []
         for name in CAMERA_NAMES:

@@ -205,43 +205,51 @@ class Car:
         self.act_steer = [model.actuator(f"{name}_steer_{w}").id for w in ("fl", "fr")]
         self.act_drive = np.array([model.actuator(f"{name}_drive_{w}").id for w in WHEELS])
         self.act_brake = np.array([model.actuator(f"{name}_brake_{w}").id for w in WHEELS])
+        self._qpos, self._qvel = data.qpos, data.qvel  # views into MjData (valid while it lives)
+        self._xfrc = data.xfrc_applied[self.body_id]
         self.steer_cmd = 0.0       # rate-limited bicycle angle, rad
         self.ax_filtered = 0.0     # m/s^2
-        self._prev_v = np.zeros(2)
+        self._prev_v = (0.0, 0.0)
         self.last_drive_torque = (0.0, 0.0, 0.0, 0.0)  # N m per wheel fl, fr, rl, rr
         self.last_brake_torque = (0.0, 0.0, 0.0, 0.0)
 
     # --- state ----------------------------------------------------------------------
+    # Scalar reads through cached array views: these run several times per 2 ms step.
     def pose(self) -> tuple[float, float, float]:
-        q = self.d.qpos
-        a = self.qpos_adr
-        w, x, y, z = q[a + 3:a + 7]
+        """Rear-axle x, y (m) and yaw (rad) in the world frame."""
+        q, a = self._qpos, self.qpos_adr
+        w, x, y, z = float(q[a + 3]), float(q[a + 4]), float(q[a + 5]), float(q[a + 6])
         yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
         return float(q[a]), float(q[a + 1]), yaw
 
     def velocity_world(self) -> np.ndarray:
         """(2,) planar velocity of the rear-axle centre, m/s, world frame."""
-        return np.array(self.d.qvel[self.qvel_adr:self.qvel_adr + 2])
+        return self._qvel[self.qvel_adr:self.qvel_adr + 2].copy()
 
     def yaw_rate(self) -> float:
-        """rad/s about the world z axis (free-joint angular velocity is in the body frame)."""
-        R = self.d.xmat[self.body_id].reshape(3, 3)
-        w_local = self.d.qvel[self.qvel_adr + 3:self.qvel_adr + 6]
-        return float((R @ w_local)[2])
+        """rad/s about the world z axis (the free joint's angular velocity is in the body
+        frame: world z = third row of the body rotation times it)."""
+        q, a = self._qpos, self.qpos_adr
+        w, x, y, z = float(q[a + 3]), float(q[a + 4]), float(q[a + 5]), float(q[a + 6])
+        v = self._qvel
+        b = self.qvel_adr + 3
+        return (2 * (x * z - w * y) * float(v[b]) + 2 * (y * z + w * x) * float(v[b + 1])
+                + (1 - 2 * (x * x + y * y)) * float(v[b + 2]))
 
     def steering(self) -> float:
-        q = self.d.qpos
+        q = self._qpos
         return bicycle_angle(float(q[self.steer_qpos[0]]), float(q[self.steer_qpos[1]]), self.p)
 
     def wheel_speeds(self) -> np.ndarray:
         """(4,) wheel spin rates fl, fr, rl, rr, rad/s."""
-        return np.array([self.d.qvel[i] for i in self.spin_qvel])
+        return np.array([self._qvel[i] for i in self.spin_qvel])
 
     def state(self) -> VehicleState:
         x, y, yaw = self.pose()
-        v = self.velocity_world()
+        v = self._qvel
+        vx_w, vy_w = float(v[self.qvel_adr]), float(v[self.qvel_adr + 1])
         c, s = math.cos(yaw), math.sin(yaw)
-        return VehicleState(x=x, y=y, yaw=yaw, vx=float(c * v[0] + s * v[1]), vy=float(-s * v[0] + c * v[1]),
+        return VehicleState(x=x, y=y, yaw=yaw, vx=c * vx_w + s * vy_w, vy=-s * vx_w + c * vy_w,
                             yaw_rate=self.yaw_rate(), ax=float(self.ax_filtered), steering=self.steering(),
                             t=float(self.d.time))
 
@@ -264,7 +272,7 @@ class Car:
             self.d.qvel[i] = state.vx / self.p.wheel_radius
         self.steer_cmd = float(np.clip(state.steering, -self.p.max_steer, self.p.max_steer))
         self.ax_filtered = state.ax
-        self._prev_v = np.array(vw, dtype=float)
+        self._prev_v = (float(vw[0]), float(vw[1]))
         self.m.actuator_gainprm[self.act_brake, 0] = 0.0
         self.m.actuator_biasprm[self.act_brake, 2] = 0.0
         self.m.actuator_forcerange[self.act_brake] = 0.0
@@ -288,8 +296,15 @@ class Car:
         ctrl[self.act_steer[1]] = right
 
         accel = min(max(float(actuation.acceleration), -p.max_brake_decel), p.max_drive_accel)
-        v_long = self.longitudinal_speed()
-        force = p.effective_mass * accel + self.resistance(v_long)  # N at the contact patches, forward +
+        _, _, yaw = self.pose()
+        c, s = math.cos(yaw), math.sin(yaw)
+        v = self._qvel
+        v_long = c * float(v[self.qvel_adr]) + s * float(v[self.qvel_adr + 1])
+        resist = self.resistance(v_long)
+        # Drag and rolling resistance act on the chassis as an external force (the plane has none).
+        self._xfrc[0] = -resist * c
+        self._xfrc[1] = -resist * s
+        force = p.effective_mass * accel + resist  # N at the contact patches, forward +
         r = p.wheel_radius
         if force >= 0.0:
             force = min(force, p.max_power / max(abs(v_long), 1.0))
@@ -312,13 +327,6 @@ class Car:
                 self.m.actuator_forcerange[i, 1] = tq
         self.last_drive_torque, self.last_brake_torque = drive, brake
 
-    def longitudinal_speed(self) -> float:
-        """Speed of the rear-axle centre along the heading, m/s."""
-        _, _, yaw = self.pose()
-        v = self.d.qvel
-        a = self.qvel_adr
-        return math.cos(yaw) * float(v[a]) + math.sin(yaw) * float(v[a + 1])
-
     def resistance(self, v_long: float) -> float:
         """Aerodynamic drag plus rolling resistance, N, opposing the motion (smooth at 0)."""
         p = self.p
@@ -326,20 +334,13 @@ class Car:
         drag = 0.5 * p.air_density * p.drag_area * v_long * abs(v_long)
         return roll + drag
 
-    def apply_resistance_forces(self) -> None:
-        """Drag and rolling resistance as an external force on the chassis (the plane has none)."""
-        _, _, yaw = self.pose()
-        f = -self.resistance(self.longitudinal_speed())
-        xf = self.d.xfrc_applied[self.body_id]
-        xf[0] = f * math.cos(yaw)
-        xf[1] = f * math.sin(yaw)
-
     def after_step(self, dt: float) -> None:
         """Update the filtered longitudinal acceleration (time constant 50 ms)."""
-        v = self.velocity_world()
-        a_world = (v - self._prev_v) / dt
-        self._prev_v = v
+        v = self._qvel
+        vx, vy = float(v[self.qvel_adr]), float(v[self.qvel_adr + 1])
+        ax_w, ay_w = (vx - self._prev_v[0]) / dt, (vy - self._prev_v[1]) / dt
+        self._prev_v = (vx, vy)
         _, _, yaw = self.pose()
-        a_long = math.cos(yaw) * a_world[0] + math.sin(yaw) * a_world[1]
+        a_long = math.cos(yaw) * ax_w + math.sin(yaw) * ay_w
         alpha = dt / (0.05 + dt)
         self.ax_filtered += alpha * (a_long - self.ax_filtered)

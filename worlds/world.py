@@ -142,8 +142,11 @@ class World:
         self.car = Car(self.model, self.data, params)
         self._mocap = np.array([int(self.model.body_mocapid[self.model.body(f"actor{i}").id])
                                 for i in range(len(actors))], dtype=int)
+        self._warnings = [self.data.warning[int(w)] for w in _UNSTABLE]  # cached: read every step
         self.contacts = ContactMonitor(self.model, actors)
         self._build_pose_table()
+        assert np.array_equal(self._mocap, np.arange(len(actors)))
+        self._mocap_pos, self._mocap_quat = self.data.mocap_pos, self.data.mocap_quat
         self.collision: Collision | None = None
         self._renderer = None
         self.dt = float(self.model.opt.timestep)
@@ -194,20 +197,19 @@ class World:
         i = int(k)
         f = k - i
         pose = self._table[:, i] * (1.0 - f) + self._table[:, i + 1] * f  # (N, 3)
-        self.data.mocap_pos[self._mocap, 0] = pose[:, 0]
-        self.data.mocap_pos[self._mocap, 1] = pose[:, 1]
         half = pose[:, 2] / 2
-        self.data.mocap_quat[self._mocap, 0] = np.cos(half)
-        self.data.mocap_quat[self._mocap, 3] = np.sin(half)
+        # The actors are the model's only mocap bodies, in order: plain slices of cached views.
+        self._mocap_pos[:, :2] = pose[:, :2]
+        self._mocap_quat[:, 0] = np.cos(half)
+        self._mocap_quat[:, 3] = np.sin(half)
 
     def step(self, actuation: Actuation) -> VehicleState:
         """One physics step of dt holding `actuation`. Raises PhysicsDivergence on instability."""
         t = self.data.time
-        self.car.apply(actuation, self.dt)
-        self.car.apply_resistance_forces()
+        self.car.apply(actuation, self.dt)  # actuators and the drag / rolling-resistance force
         v_before = self.car.velocity_world()
         mujoco.mj_step(self.model, self.data)  # contacts use the actors' poses at t
-        self._check_divergence()
+        self._check_divergence(t)
         self._move_actors(self.data.time)      # actors (and the next step's contacts) at the new time
         self.car.after_step(self.dt)
         if self.collision is None and self.data.ncon:
@@ -230,8 +232,17 @@ class World:
             state = self.step(actuation)
         return state
 
-    def _check_divergence(self) -> None:
+    def _check_divergence(self, t_before: float) -> None:
+        """MuJoCo resets the data (time back to 0) when it finds a bad qpos / qvel / qacc and
+        counts a warning; a time that did not advance is the cheap sign to look closer."""
         d = self.data
+        v = self.car._qvel
+        a = self.car.qvel_adr
+        vx, vy = float(v[a]), float(v[a + 1])
+        warned = self._warnings[0].number + self._warnings[1].number + self._warnings[2].number
+        fine = math.isfinite(vx + vy) and abs(vx) < 200.0 and abs(vy) < 200.0
+        if not warned and d.time > t_before and fine:
+            return
         for w in _UNSTABLE:
             if d.warning[w].number > 0:
                 raise PhysicsDivergence(
@@ -239,8 +250,11 @@ class World:
                     f"in world {self.name!r}")
         if not (math.isfinite(float(d.qpos.sum())) and math.isfinite(float(d.qvel.sum()))):  # NaN propagates
             raise PhysicsDivergence(f"non-finite state at t = {d.time:.3f} s in world {self.name!r}")
-        if abs(d.qvel[self.car.qvel_adr]) > 200.0 or abs(d.qvel[self.car.qvel_adr + 1]) > 200.0:
+        if abs(vx) >= 200.0 or abs(vy) >= 200.0:
             raise PhysicsDivergence(f"ego speed above 200 m/s at t = {d.time:.3f} s: the simulation blew up")
+        if d.time <= t_before:
+            raise PhysicsDivergence(f"MuJoCo reset the simulation at t = {t_before:.3f} s "
+                                    f"in world {self.name!r} (unstable state)")
 
     # --- ego ------------------------------------------------------------------------
     def ego_state(self) -> VehicleState:
@@ -345,7 +359,14 @@ class World:
             raise WorldError("this world was built with render_size=None: it has no cameras")
         return rig_calibration(*self.render_size)
 
+    def __enter__(self) -> World:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
     def close(self) -> None:
+        """Free the GL context (if one was made). The world can still step afterwards."""
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None

@@ -27,6 +27,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="s without requests after which a client's lease on the node lapses")
     parser.add_argument("--max-request-mb", type=float, default=DEFAULT_MAX_BODY_BYTES / 2**20,
                         help="largest accepted request body, MiB")
+    parser.add_argument("--untrained", action="store_true",
+                        help="bridgead without a checkpoint: untrained weights (checks, benchmarks)")
     parser.add_argument("--verbose", action="store_true", help="log every request on stderr")
 
 
@@ -34,7 +36,7 @@ def _build_planner(args: argparse.Namespace):
     if args.planner == "bridgead":
         from bridgead.adapter import BridgeADPlanner
         return BridgeADPlanner(checkpoint=args.checkpoint, config=args.config, device=args.device,
-                               num_threads=args.threads)
+                               num_threads=args.threads, allow_random_init=args.untrained)
     if args.checkpoint is not None:
         raise ValueError(f"--checkpoint applies to the bridgead planner, not {args.planner!r}")
     from campaigns.planners import build_planner
@@ -52,7 +54,7 @@ def main(args: argparse.Namespace) -> int:
         planner = _build_planner(args)
         server = NodeServer(planner, host=args.host, port=args.port, lease_ttl_s=args.lease_ttl,
                             max_body_bytes=int(args.max_request_mb * 2**20), verbose=args.verbose)
-    except (ValueError, OSError, FileNotFoundError, KeyError) as exc:
+    except (ValueError, OSError, KeyError, RuntimeError) as exc:
         print(f"bridgead serve: {exc}", file=sys.stderr)
         return 1
     print(f"bridgead serve: {planner.name} on {server.url} (GET /alive, POST /reset, POST /infer)",

@@ -33,7 +33,7 @@ BOX_DIM = 9          # x, y, z, l, w, h, yaw, vx, vy
 CANBUS_DIM = 16
 
 
-class ShardError(RuntimeError):
+class ShardError(ValueError):
     """A shard that cannot be used: missing sidecar, checksum mismatch, unreadable."""
 
 

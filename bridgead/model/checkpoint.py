@@ -30,11 +30,13 @@ def save_checkpoint(path: str | Path, model: BridgeAD, metadata: dict | None = N
     return path
 
 
-def config_differences(expected: BridgeADConfig, found: BridgeADConfig) -> list[str]:
+def config_differences(expected: BridgeADConfig, found: BridgeADConfig,
+                       ignore: frozenset[str] = frozenset()) -> list[str]:
     """Architecture fields whose values differ, as 'field: expected X, checkpoint has Y'."""
     a, b = expected.to_dict(), found.to_dict()
+    skip = NON_ARCHITECTURE_FIELDS | ignore
     return [f"{k}: expected {a[k]!r}, checkpoint has {b[k]!r}" for k in a
-            if k not in NON_ARCHITECTURE_FIELDS and a[k] != b.get(k)]
+            if k not in skip and a[k] != b.get(k)]
 
 
 def read_checkpoint(path: str | Path) -> dict:
@@ -56,11 +58,13 @@ def read_checkpoint(path: str | Path) -> dict:
 
 
 def load_checkpoint(path: str | Path, config: BridgeADConfig | None = None,
-                    device: str | torch.device = "cpu") -> tuple[BridgeAD, dict]:
+                    device: str | torch.device = "cpu", ignore: frozenset[str] = frozenset()
+                    ) -> tuple[BridgeAD, dict]:
     """Build the model the checkpoint describes and load its weights.
 
-    config: when given, the checkpoint's architecture must equal it (ValueError listing
-    the differing fields otherwise). Returns (model in eval mode, metadata).
+    config: when given, the checkpoint's architecture must equal it, apart from the fields
+    in `ignore` (ValueError listing the differing fields otherwise). Returns (model in
+    eval mode, metadata).
     """
     data = read_checkpoint(path)
     try:
@@ -68,7 +72,7 @@ def load_checkpoint(path: str | Path, config: BridgeADConfig | None = None,
     except (TypeError, ValueError) as exc:
         raise ValueError(f"checkpoint {path} holds an invalid config: {exc}") from exc
     if config is not None:
-        diffs = config_differences(config, found)
+        diffs = config_differences(config, found, ignore)
         if diffs:
             raise ValueError(f"checkpoint {path} does not match config {config.name!r}: " + "; ".join(diffs))
     model = BridgeAD(found)

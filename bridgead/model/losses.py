@@ -63,12 +63,41 @@ def resample_polyline(points: torch.Tensor, num: int) -> torch.Tensor:
     return points[idx - 1] * (1 - t) + points[idx] * t
 
 
+def clip_polyline(points: torch.Tensor, bounds: tuple[float, float, float, float],
+                  spacing: float = 0.5) -> list[torch.Tensor]:
+    """The pieces of a (P, 2) polyline inside bounds (x0, y0, x1, y1), each with >= 2 points.
+
+    The line is densified to `spacing` metres first, so a long road edge becomes the part
+    the cameras can see (map targets outside the map range cannot be learned).
+    """
+    if points.shape[0] < 2:
+        return []
+    length = float((points[1:] - points[:-1]).norm(dim=-1).sum())
+    dense = resample_polyline(points, max(2, int(length / spacing) + 1))
+    x0, y0, x1, y1 = bounds
+    inside = (dense[:, 0] >= x0) & (dense[:, 0] <= x1) & (dense[:, 1] >= y0) & (dense[:, 1] <= y1)
+    pieces, start = [], None
+    for i, flag in enumerate(inside.tolist() + [False]):
+        if flag and start is None:
+            start = i
+        elif not flag and start is not None:
+            if i - start >= 2:
+                pieces.append(dense[start:i])
+            start = None
+    return pieces
+
+
 class BridgeADLoss:
     def __init__(self, config: BridgeADConfig) -> None:
         self.config = config
         self.w = config.loss_weights
         x0, y0, x1, y1 = config.map_range
         self.map_scale = torch.tensor([(x1 - x0) / 2, (y1 - y0) / 2])
+
+    def _in_det_range(self, boxes: torch.Tensor) -> torch.Tensor:
+        """(G, 9) -> (G,) bool: centre inside the detection range (what the queries can cover)."""
+        x0, y0, x1, y1 = self.config.det_range
+        return (boxes[:, 0] >= x0) & (boxes[:, 0] <= x1) & (boxes[:, 1] >= y0) & (boxes[:, 1] <= y1)
 
     # --- detection -------------------------------------------------------------
     def _det_layer(self, cls: torch.Tensor, anchor: torch.Tensor, gt_cls: torch.Tensor,
@@ -134,14 +163,24 @@ class BridgeADLoss:
         for i in range(b):
             gt_cls = torch.as_tensor(targets["gt_classes"][i], dtype=torch.long, device=dev).reshape(-1)
             gt_boxes = torch.as_tensor(targets["gt_boxes"][i], dtype=torch.float32, device=dev).reshape(-1, 9)
+            in_range = self._in_det_range(gt_boxes)
+            gt_cls, gt_boxes = gt_cls[in_range], gt_boxes[in_range]
             gt_anchor = geo.encode_boxes(gt_boxes)
             for layer in out["det"]:
                 c, r, match = self._det_layer(layer["cls"][i], layer["anchor"][i], gt_cls, gt_anchor)
                 det_cls, det_reg = det_cls + c, det_reg + r
             last_match.append(match)
-            lines = [torch.as_tensor(p, dtype=torch.float32, device=dev).reshape(-1, 2)
-                     for p in targets["gt_map"][i]]
-            m_cls = torch.as_tensor(targets["gt_map_classes"][i], dtype=torch.long, device=dev).reshape(-1)
+            lines, m_cls_list = [], []
+            classes = torch.as_tensor(targets["gt_map_classes"][i], dtype=torch.long, device=dev).reshape(-1)
+            if len(classes) != len(targets["gt_map"][i]):
+                raise ValueError(f"stream {i}: {len(targets['gt_map'][i])} map polylines but "
+                                 f"{len(classes)} map classes")
+            for poly, cls in zip(targets["gt_map"][i], classes, strict=True):
+                pieces = clip_polyline(torch.as_tensor(poly, dtype=torch.float32, device=dev).reshape(-1, 2),
+                                       self.config.map_range)
+                lines += pieces
+                m_cls_list += [cls] * len(pieces)
+            m_cls = torch.stack(m_cls_list) if m_cls_list else torch.zeros(0, dtype=torch.long, device=dev)
             pts = self.config.map_points
             gt_pts = (torch.stack([resample_polyline(p, pts) for p in lines]) if lines
                       else torch.zeros(0, pts, 2, device=dev))
@@ -174,8 +213,9 @@ class BridgeADLoss:
                 continue
             fut = torch.as_tensor(targets["gt_future"][i], dtype=torch.float32, device=dev)
             fut_valid = torch.as_tensor(targets["gt_future_valid"][i], dtype=torch.bool, device=dev)
-            gt_boxes = torch.as_tensor(targets["gt_boxes"][i], dtype=torch.float32, device=dev)
-            gt_xy = gt_boxes.reshape(-1, 9)[:, :2]
+            gt_boxes = torch.as_tensor(targets["gt_boxes"][i], dtype=torch.float32, device=dev).reshape(-1, 9)
+            keep_gt = self._in_det_range(gt_boxes)       # the same filter as the detection matching
+            fut, fut_valid, gt_xy = fut[keep_gt], fut_valid[keep_gt], gt_boxes[keep_gt, :2]
             preds.append(out["motion_offsets"][i, qi])
             scores.append(out["motion_scores"][i, qi])
             tgts.append(fut[gi] - gt_xy[gi, None])
@@ -202,8 +242,9 @@ class BridgeADLoss:
         pred = out["plan_modes"].gather(1, idx[..., None, None].expand(-1, -1, t, 2))     # (B, modes, T, 2)
         scores = out["plan_scores"].gather(1, idx)
         target = torch.as_tensor(targets["ego_future"], dtype=torch.float32, device=dev).reshape(b, t, 2)
-        valid = torch.as_tensor(targets.get("ego_future_valid", torch.ones(b, t, dtype=torch.bool)),
-                                dtype=torch.bool, device=dev).reshape(b, t)
+        valid = targets.get("ego_future_valid")
+        valid = (torch.ones(b, t, dtype=torch.bool, device=dev) if valid is None
+                 else torch.as_tensor(valid, dtype=torch.bool, device=dev).reshape(b, t))
         keep = valid.any(dim=-1)
         if not bool(keep.any()):
             zero = out["plan_modes"].sum() * 0.0

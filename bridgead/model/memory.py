@@ -90,11 +90,14 @@ class MemoryQueue:
         ages = torch.arange(1, k + 1, device=ids.device)                                # (K,)
         best = scores.argmax(dim=-1)                                                     # (B, K, N)
         step_now = (ages - 1).view(1, k, 1).expand(b, k, n)
-        m2d = gathered[torch.arange(b)[:, None, None], torch.arange(k)[None, :, None],
-                       torch.arange(n)[None, None, :], best, step_now]                  # (B, K, N, C)
+        dev = ids.device
+        bi = torch.arange(b, device=dev)[:, None, None]
+        ki = torch.arange(k, device=dev)[None, :, None]
+        ni = torch.arange(n, device=dev)[None, None, :]
+        m2d = gathered[bi, ki, ni, best, step_now]                                       # (B, K, N, C)
         steps = torch.arange(t_m2m, device=ids.device)[None, :] + ages[:, None]          # (K, T_m2m)
         # (K, T_m2m, B, N, M, C)
-        m2m = gathered[:, torch.arange(k)[:, None], :, :, steps]
+        m2m = gathered[:, torch.arange(k, device=dev)[:, None], :, :, steps]
         valid = found.permute(0, 2, 1)                                                   # (B, N, K)
         keep = valid.to(m2d.dtype)
         # objects without a match get zeros (and are masked out by `valid` anyway)
@@ -114,5 +117,5 @@ class MemoryQueue:
         ages = torch.arange(1, k + 1, device=device)
         steps = torch.arange(t_p2p, device=device)[None, :] + ages[:, None]              # (K, T_p2p)
         # (K, T_p2p, B, Mp, C)
-        p2p = st["plan"][:, torch.arange(k)[:, None], :, steps]
+        p2p = st["plan"][:, torch.arange(k, device=device)[:, None], :, steps]
         return p2p.permute(2, 3, 1, 0, 4), st["valid"].clone()

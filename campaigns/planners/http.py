@@ -21,7 +21,9 @@ cause: the runner records them as run errors; nothing waits forever.
 from __future__ import annotations
 
 import atexit
+import hashlib
 import json
+import os
 import time
 import urllib.error
 import urllib.request
@@ -64,13 +66,45 @@ class HttpPlannerSpec(BaseModel):
         return [u.rstrip("/") for u in urls]
 
 
+class _Lease:
+    """A lease holder: its token and the node it holds (None: none)."""
+
+    def __init__(self, token: str | None = None) -> None:
+        self.pid = os.getpid()
+        self.token = token or uuid.uuid4().hex
+        self.url: str | None = None
+
+
+_PROCESS_LEASE: _Lease | None = None
+_LAST_SHARED: HttpPlanner | None = None
+
+
+@atexit.register
+def _release_at_exit() -> None:
+    if _LAST_SHARED is not None:
+        _LAST_SHARED.close()
+
+
+def _process_lease() -> _Lease:
+    """The lease of this process. A process runs one run at a time and the runner builds a
+    new planner for every run, so the token and the held node belong to the process (a
+    forked child gets its own)."""
+    global _PROCESS_LEASE
+    if _PROCESS_LEASE is None or _PROCESS_LEASE.pid != os.getpid():
+        _PROCESS_LEASE = _Lease()
+    return _PROCESS_LEASE
+
+
 class HttpPlanner:
-    """Planner over HTTP model nodes; one leased node per run."""
+    """Planner over HTTP model nodes; one leased node per run.
+
+    token: None shares this process's lease (what campaigns use); a string gives the
+    planner a lease of its own (several clients in one process, e.g. tests)."""
 
     privileged = False
 
     def __init__(self, urls: list[str], timeout_s: float = 30.0, lease_wait_s: float = 300.0,
-                 send_route: bool = True) -> None:
+                 send_route: bool = True, token: str | None = None) -> None:
         spec = HttpPlannerSpec(urls=urls, timeout_s=timeout_s, lease_wait_s=lease_wait_s,
                                send_route=send_route)
         self.name = "http"
@@ -78,9 +112,29 @@ class HttpPlanner:
         self.timeout_s = spec.timeout_s
         self.lease_wait_s = spec.lease_wait_s
         self.send_route = spec.send_route
-        self.token = uuid.uuid4().hex
-        self.url: str | None = None      # the node this planner leases now
-        atexit.register(self.close)
+        self._own = _Lease(token) if token is not None else None
+        global _LAST_SHARED
+        if self._own is not None:
+            atexit.register(self.close)
+        else:
+            _LAST_SHARED = self   # one planner releases the process's lease at exit
+
+    @property
+    def _lease(self) -> _Lease:
+        return self._own if self._own is not None else _process_lease()
+
+    @property
+    def token(self) -> str:
+        return self._lease.token
+
+    @property
+    def url(self) -> str | None:
+        """The node this planner's lease holds now."""
+        return self._lease.url
+
+    @url.setter
+    def url(self, value: str | None) -> None:
+        self._lease.url = value
 
     @classmethod
     def from_spec(cls, spec: dict[str, Any]) -> HttpPlanner:
@@ -123,7 +177,7 @@ class HttpPlanner:
             order.remove(self.url)
             order.insert(0, self.url)
         else:
-            start = int(self.token, 16) % len(order)
+            start = int(hashlib.sha256(self.token.encode()).hexdigest(), 16) % len(order)
             order = order[start:] + order[:start]
         deadline = time.monotonic() + self.lease_wait_s
         while True:
