@@ -63,20 +63,23 @@ def measure(config_name: str, device: str, threads: int, frames: int, warmup: in
     config = get_config(config_name)
     model = BridgeAD(config).to(device).eval()
     cuda = device.startswith("cuda")
-    times = []
+    times, cpu_times = [], []
     with torch.inference_mode():
         for frame in range(warmup + frames):
             x = _inputs(config, frame, device)
             if cuda:
                 torch.cuda.synchronize()
-            start = time.perf_counter()
+            start, cpu_start = time.perf_counter(), time.process_time()
             model(**x)
             if cuda:
                 torch.cuda.synchronize()
             if frame >= warmup:
                 times.append((time.perf_counter() - start) * 1000.0)
+                cpu_times.append((time.process_time() - cpu_start) * 1000.0)
     result = {
         "ms_p50": statistics.median(times), "ms_min": min(times), "ms_max": max(times), "frames": frames,
+        # CPU time the process used per frame: with one thread, a load-independent cost figure
+        "cpu_ms_p50": statistics.median(cpu_times),
         "params": model.num_parameters(),
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
         "state_dict_mb": sum(t.numel() * t.element_size() for t in model.state_dict().values()) / 2 ** 20,
@@ -104,16 +107,17 @@ def train_step_ms(threads: int, steps: int) -> dict:
                "gt_future": [torch.zeros(1, 12, 2)], "gt_future_valid": [torch.ones(1, 12, dtype=torch.bool)],
                "gt_map": [[torch.tensor([[0.0, 1.75], [40.0, 1.75]])]], "gt_map_classes": [torch.tensor([0])],
                "ego_future": torch.zeros(1, 6, 2), "ego_future_valid": torch.ones(1, 6, dtype=torch.bool)}
-    times = []
+    times, cpu_times = [], []
     for frame in range(steps + 2):
         x = _inputs(config, frame, "cpu")
-        start = time.perf_counter()
+        start, cpu_start = time.perf_counter(), time.process_time()
         opt.zero_grad()
         model.loss(model(**x), targets)["total"].backward()
         opt.step()
         if frame >= 2:
             times.append((time.perf_counter() - start) * 1000.0)
-    return {"ms_p50": statistics.median(times)}
+            cpu_times.append((time.process_time() - cpu_start) * 1000.0)
+    return {"ms_p50": statistics.median(times), "cpu_ms_p50": statistics.median(cpu_times)}
 
 
 def _run(call: str) -> dict:
@@ -131,12 +135,14 @@ def section(quick: bool) -> dict:
     load_before = os.getloadavg()[0]
     cpu = _run(f"measure('cpu', 'cpu', {CPU_THREADS}, {frames}, 3)")
     cpu1 = _run(f"measure('cpu', 'cpu', 1, {frames}, 3)")
-    train = _run(f"train_step_ms({CPU_THREADS}, {3 if quick else 20})")
+    train = _run(f"train_step_ms(1, {3 if quick else 20})")
     paper = _run(f"measure('paper', 'cpu', {CPU_THREADS}, {paper_frames}, {paper_warmup})")
     figures: dict[str, object] = {
         "model_cpu_ms": round(cpu["ms_p50"], 2),
         "model_cpu_ms_1thread": round(cpu1["ms_p50"], 2),
-        "model_cpu_train_step_ms": round(train["ms_p50"], 2),
+        "model_cpu_cputime_ms_1thread": round(cpu1["cpu_ms_p50"], 2),
+        "model_cpu_train_step_ms_1thread": round(train["ms_p50"], 2),
+        "model_cpu_train_step_cputime_ms": round(train["cpu_ms_p50"], 2),
         "model_params": cpu["params"],
         "model_cpu_state_dict_mb": round(cpu["state_dict_mb"], 2),
         "model_cpu_peak_rss_mb": round(cpu["peak_rss_mb"], 1),

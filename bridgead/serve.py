@@ -32,7 +32,11 @@ from bridgead.wire import WireError, plan_to_response, request_to_observation
 
 LEASE_HEADER = "X-BridgeAD-Lease"
 DEFAULT_MAX_BODY_BYTES = 64 * 1024 * 1024   # six 1600x900 images as base64 tensors are ~35 MB
-DEFAULT_LEASE_TTL_S = 30.0
+# A lease lapses this long after the holder's last request ended. Within a run requests
+# come every planner period (a second or so of wall time); between a worker's runs (its
+# no_action reference run) or after its last run the node then frees itself even when
+# the client cannot say so (a worker that died, a runner that does not call end_run).
+DEFAULT_LEASE_TTL_S = 10.0
 WAITING_WINDOW_S = 2.0      # a 409 this recent means a client is still polling for the node
 
 
@@ -83,6 +87,11 @@ class ModelNode:
             raise HttpError(409, f"node busy: another run holds it (lease frees after "
                                  f"{self.lease_ttl_s:.0f} s without requests or on /release)")
 
+    def _touch(self, token: str | None) -> None:
+        with self._lease_lock:
+            if token and token == self._lease:
+                self._lease_seen = time.monotonic()
+
     def _release(self, token: str | None) -> None:
         with self._lease_lock:
             if token and token == self._lease:
@@ -114,6 +123,8 @@ class ModelNode:
                 traceback.print_exc(file=sys.stderr)
                 raise HttpError(500, f"planner {self.planner.name!r} failed: "
                                      f"{type(exc).__name__}: {exc}") from None
+            finally:
+                self._touch(token)   # a slow inference must not let the lease lapse under it
         self.requests_served += 1
         return plan_to_response(plan)
 
@@ -169,6 +180,8 @@ class _Handler(BaseHTTPRequestHandler):
             return json.loads(raw)
         except (json.JSONDecodeError, UnicodeDecodeError) as exc:
             raise HttpError(400, f"request body is not valid JSON: {exc}") from None
+        except RecursionError:
+            raise HttpError(400, "request body is nested too deeply") from None
 
     def _drain(self, length: int) -> None:
         """Read and drop a refused body (up to a cap) so the client can read our 413 instead of
@@ -206,6 +219,11 @@ class _Handler(BaseHTTPRequestHandler):
         except HttpError as exc:
             # A body we refused to read must not be parsed as the next request: close.
             self._send(exc.status, {"error": exc.message}, close=exc.status in (400, 411, 413))
+        except (BrokenPipeError, ConnectionResetError):
+            raise
+        except Exception as exc:  # a bug of ours must not take the node down
+            traceback.print_exc(file=sys.stderr)
+            self._send(500, {"error": f"node error: {type(exc).__name__}: {exc}"}, close=True)
 
     def _handle(self, method: str) -> None:
         try:

@@ -176,8 +176,8 @@ def request_to_observation(body: Any) -> Observation:
     velocity = canbus[13:15].copy()
     ego_state = EgoState(speed=float(np.linalg.norm(velocity)), velocity=velocity,
                          acceleration=canbus[7:9].copy(), yaw_rate=float(canbus[12]), canbus=canbus)
-    route = (np.zeros((0, 2)) if req.route is None
-             else _matrix(req.route, (len(req.route), 2), "route") if req.route else np.zeros((0, 2)))
+    # NeuroNCAP sends no route (its models follow the command); ours may.
+    route = _matrix(req.route, (len(req.route), 2), "route") if req.route else np.zeros((0, 2))
     return Observation(
         timestamp=req.timestamp * 1e-6,
         images=images,

@@ -43,6 +43,7 @@ class TrackingLog:
     cmd_steer: list[float] = field(default_factory=list)
     cmd_accel: list[float] = field(default_factory=list)
     solve_ms: list[float] = field(default_factory=list)
+    cpu_ms: list[float] = field(default_factory=list)       # solver CPU time where the tracker reports it
     iterations: list[int] = field(default_factory=list)
     statuses: list[str] = field(default_factory=list)
 
@@ -140,6 +141,7 @@ def run_tracking(plant: Plant, tracker: Tracker, traj: TimedTrajectory, feed: st
         log.cmd_steer.append(actuation.steering)
         log.cmd_accel.append(actuation.acceleration)
         log.solve_ms.append(info.solve_ms)
+        log.cpu_ms.append(float(info.extra.get("cpu_ms", info.solve_ms)))
         log.iterations.append(info.iterations)
         log.statuses.append(info.status)
         state = plant.step(actuation, dt)

@@ -76,6 +76,12 @@ class LTVQP:
         self.q = np.zeros(self.n)
         self._obs_dirty = False
         self.last: QPResult | None = None
+        # osqp 1.x's Python wrapper re-checks and copies on every update/solve; the data here
+        # are already in OSQP's layout, so talk to the extension object directly when it exists
+        self._raw = getattr(self.solver, "_solver", None)
+        if not all(hasattr(self._raw, a) for a in ("update_data_vec", "update_data_mat", "solve", "info")):
+            self._raw = None
+        self._osqp_inf = float(osqp.constant("OSQP_INFTY")) if self._raw is not None else np.inf
 
     # -- structure --------------------------------------------------------------------
     def u_col(self, k: int | np.ndarray, j: int | np.ndarray) -> np.ndarray:
@@ -235,7 +241,12 @@ class LTVQP:
         q[self.z_col(k, self._iv)] = -2 * w.speed * sw * ref.v
         q[self.u_col(np.arange(N), 0)] = -2 * w.steer * ref.delta_ff
         q[self.u_col(0, np.arange(nu))] += -2 * self._rate_w * u_prev
-        self.solver.update(q=q, l=self.l, u=self.u, Px=self.Px, Ax=self.Ax)
+        if self._raw is not None:
+            inf = self._osqp_inf
+            self._raw.update_data_vec(q=q, l=np.maximum(self.l, -inf), u=np.minimum(self.u, inf))
+            self._raw.update_data_mat(P_x=self.Px, P_i=None, A_x=self.Ax, A_i=None)
+        else:
+            self.solver.update(q=q, l=self.l, u=self.u, Px=self.Px, Ax=self.Ax)
 
     def warm_start(self, x: np.ndarray | None, y: np.ndarray | None = None) -> None:
         if x is not None and y is not None:
@@ -244,11 +255,16 @@ class LTVQP:
             self.solver.warm_start(x=x)
 
     def solve(self) -> QPResult:
-        res = self.solver.solve(raise_error=False)
-        info = res.info
+        if self._raw is not None:
+            self._raw.solve()
+            info = self._raw.info
+            sol_x, sol_y = self._raw.solution.x, self._raw.solution.y
+        else:
+            res = self.solver.solve(raise_error=False)
+            info, sol_x, sol_y = res.info, res.x, res.y
         val = int(info.status_val)
-        x = np.asarray(res.x, dtype=float) if res.x is not None else np.full(self.n, np.nan)
-        y = np.asarray(res.y, dtype=float) if res.y is not None else np.full(self.m, np.nan)
+        x = np.array(sol_x, dtype=float) if sol_x is not None else np.full(self.n, np.nan)
+        y = np.array(sol_y, dtype=float) if sol_y is not None else np.full(self.m, np.nan)
         solved = val in (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE) \
             and bool(np.all(np.isfinite(x)))
         self.last = QPResult(status=str(info.status), status_val=val, solved=solved, x=x, y=y,

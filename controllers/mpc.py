@@ -70,6 +70,7 @@ class LTVMPC(TrackerBase):
     def _control(self, state: VehicleState, path: TimedPath,
                  obstacles: list[PredictedObstacle] | None) -> tuple[Actuation, TrackerStepInfo]:
         t_start = time.perf_counter()
+        cpu_start = time.process_time()
         t_now = state.t
         ref = horizon_reference(path, t_now, self.config, state.yaw)
         z0 = self.model.state_vector(state, self._a_est)
@@ -99,6 +100,8 @@ class LTVMPC(TrackerBase):
             Z_sol, U = self.qp.split(res.x)
         step_ms = (time.perf_counter() - t_start) * 1e3
         info = TrackerStepInfo(solve_ms=step_ms, iterations=total_iter, extra=dict(timings))
+        # CPU time of the process (all threads): the step's own cost, without time spent preempted
+        info.extra["cpu_ms"] = (time.process_time() - cpu_start) * 1e3
         info.extra["osqp_status"] = res.status
         if not res.solved:
             info.status = f"fallback: osqp {res.status}"

@@ -107,6 +107,7 @@ class NMPC(TrackerBase):
     def _control(self, state: VehicleState, path: TimedPath,
                  obstacles: list[PredictedObstacle] | None) -> tuple[Actuation, TrackerStepInfo]:
         t_start = time.perf_counter()
+        cpu_start = time.process_time()
         m, N = self.model, self.N
         t_now = state.t
         ref = horizon_reference(path, t_now, self.config, state.yaw)
@@ -129,7 +130,8 @@ class NMPC(TrackerBase):
         step_ms = (time.perf_counter() - t_start) * 1e3
         status = str(stats.get("return_status", "unknown"))
         info = TrackerStepInfo(solve_ms=step_ms, iterations=int(stats.get("iter_count", 0)),
-                               extra={"ipopt_status": status})
+                               extra={"ipopt_status": status,
+                                      "cpu_ms": (time.process_time() - cpu_start) * 1e3})
         xs = np.asarray(sol["x"]).ravel()
         if status not in ACCEPTED or not np.all(np.isfinite(xs)):
             info.status = f"fallback: ipopt {status}"

@@ -37,11 +37,19 @@ class TimedPath:
         xy_knots = np.asarray(reference.xy, dtype=float)    # (N, 2)
         self.t_start = float(t_knots[0])
         self.t_end = float(t_knots[-1])
-        n_in = max(2, int(math.ceil((self.t_end - self.t_start) / dense_step_s)) + 1)
-        t_in = np.linspace(self.t_start, self.t_end, n_in)
-        spline = Akima1DInterpolator(t_knots, xy_knots, method="makima")
-        xy_in = spline(t_in)                                 # (n_in, 2)
-        dxy_in = spline(t_in, 1)                             # (n_in, 2) m/s
+        self.step = float(dense_step_s)
+        # one uniform grid for the plan and its extension, so sampling is a single lerp
+        n_in = int(math.floor((self.t_end - self.t_start) / dense_step_s + 1e-9)) + 1
+        n_total = n_in + int(math.ceil(extend_s / dense_step_s))
+        t_all = self.t_start + dense_step_s * np.arange(n_total)
+        inside = t_all <= self.t_end + 1e-12
+        t_in = t_all[inside]
+        if t_in[-1] < self.t_end - 1e-12:
+            t_in = np.append(t_in, self.t_end)
+        t_in = np.clip(t_in, self.t_start, self.t_end)      # rounding must not step outside the knots
+        spline = Akima1DInterpolator(t_knots, xy_knots, method="makima", extrapolate=True)
+        xy_in = spline(t_in)                                 # (n_in', 2)
+        dxy_in = spline(t_in, 1)                             # (n_in', 2) m/s
         speed_in = np.hypot(dxy_in[:, 0], dxy_in[:, 1])
         if reference.v is not None:
             v_in = np.interp(t_in, t_knots, np.asarray(reference.v, dtype=float))
@@ -51,13 +59,14 @@ class TimedPath:
 
         # Heading from the path's direction of travel; where the path stands still the
         # last valid heading is carried (forward, then backward for a leading stop).
-        yaw_in = np.full(n_in, np.nan)
+        m_in = len(t_in)
+        yaw_in = np.full(m_in, np.nan)
         moving = speed_in > STOP_SPEED_MPS
         yaw_in[moving] = np.arctan2(dxy_in[moving, 1], dxy_in[moving, 0])
         if not np.any(moving):
             yaw_in[:] = fallback_yaw
         else:
-            idx = np.where(moving, np.arange(n_in), -1)
+            idx = np.where(moving, np.arange(m_in), -1)
             idx = np.maximum.accumulate(idx)
             first = int(np.argmax(moving))
             idx[idx < 0] = first
@@ -66,21 +75,27 @@ class TimedPath:
         # keep the path's heading within pi of the car's so heading errors are small angles
         yaw_in += 2 * math.pi * round((fallback_yaw - yaw_in[0]) / (2 * math.pi))
 
-        # Extension past the end.
-        n_ext = int(math.ceil(extend_s / dense_step_s))
-        t_ext = self.t_end + dense_step_s * np.arange(1, n_ext + 1)
+        # Extension past the end (grid points after t_end), from the state at t_end.
+        t_ext = t_all[~inside]
         v_end = float(v_in[-1])
         yaw_end = float(yaw_in[-1])
         if v_end > STOP_SPEED_MPS:
             ds = v_end * (t_ext - self.t_end)
             xy_ext = xy_in[-1] + ds[:, None] * np.array([math.cos(yaw_end), math.sin(yaw_end)])
-            v_ext = np.full(n_ext, v_end)
+            v_ext = np.full(len(t_ext), v_end)
         else:
-            xy_ext = np.repeat(xy_in[-1:], n_ext, axis=0)
-            v_ext = np.zeros(n_ext)
-        self.t = np.concatenate([t_in, t_ext])
+            xy_ext = np.repeat(xy_in[-1:], len(t_ext), axis=0)
+            v_ext = np.zeros(len(t_ext))
+        if len(t_in) > int(np.count_nonzero(inside)):
+            # t_end itself was appended to evaluate the end state; resample the plan on the grid
+            grid_in = t_all[inside]
+            xy_in = np.stack([np.interp(grid_in, t_in, xy_in[:, 0]), np.interp(grid_in, t_in, xy_in[:, 1])],
+                             axis=1)
+            yaw_in = np.interp(grid_in, t_in, yaw_in)
+            v_in = np.interp(grid_in, t_in, v_in)
+        self.t = t_all
         self.xy = np.concatenate([xy_in, xy_ext])
-        self.yaw = np.concatenate([yaw_in, np.full(n_ext, yaw_end)])
+        self.yaw = np.concatenate([yaw_in, np.full(len(t_ext), yaw_end)])
         self.v = np.concatenate([v_in, v_ext])
         self.a = np.gradient(self.v, self.t)
         seg = np.hypot(*np.diff(self.xy, axis=0).T)
@@ -88,16 +103,17 @@ class TimedPath:
         dyaw = np.gradient(self.yaw)
         ds_c = np.gradient(self.s)
         self.kappa = np.where(ds_c > 1e-6, dyaw / np.maximum(ds_c, 1e-6), 0.0)
+        # (M, 5) table for sampling: x, y, yaw, v, kappa
+        self._table = np.stack([self.xy[:, 0], self.xy[:, 1], self.yaw, self.v, self.kappa], axis=1)
 
     def sample(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """xy (K, 2), yaw (K,), v (K,), kappa (K,) at absolute `times` (K,)."""
-        times = np.asarray(times, dtype=float)
-        x = np.interp(times, self.t, self.xy[:, 0])
-        y = np.interp(times, self.t, self.xy[:, 1])
-        yaw = np.interp(times, self.t, self.yaw)
-        v = np.interp(times, self.t, self.v)
-        kappa = np.interp(times, self.t, self.kappa)
-        return np.stack([x, y], axis=1), yaw, v, kappa
+        """xy (K, 2), yaw (K,), v (K,), kappa (K,) at absolute `times` (K,), held beyond both ends."""
+        f = (np.asarray(times, dtype=float) - self.t_start) / self.step
+        last = len(self.t) - 1
+        i = np.clip(np.floor(f), 0, last - 1).astype(np.int64)
+        w = np.clip(f - i, 0.0, 1.0)[:, None]
+        vals = self._table[i] * (1.0 - w) + self._table[i + 1] * w      # (K, 5)
+        return vals[:, 0:2], vals[:, 2], vals[:, 3], vals[:, 4]
 
     def acceleration(self, times: np.ndarray) -> np.ndarray:
         return np.interp(np.asarray(times, dtype=float), self.t, self.a)

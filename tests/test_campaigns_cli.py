@@ -41,14 +41,6 @@ def one_worker(tmp_path_factory) -> Path:
     return out
 
 
-def test_smoke_rows_identical_with_one_and_two_workers(one_worker, tmp_path):
-    out2 = tmp_path / "out2"
-    _run("run", SMOKE, "--out", str(out2), "--runs", "1", "--workers", "2")
-    a, b = _figures(one_worker), _figures(out2)
-    assert len(a) == 3 and all(r["status"] == "ok" for r in a)
-    assert a == b
-
-
 def test_summary_report_and_plots(one_worker):
     s = json.loads((one_worker / "summary.json").read_text())
     for key in ("campaign", "planner", "controller", "safety", "runs", "errors", "complete", "nns",
@@ -120,9 +112,9 @@ def _rows_in(db: Path) -> int:
         return 0
 
 
-def _start(out: Path) -> subprocess.Popen:
+def _start(out: Path, runs: int) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-m", "bridgead.cli", "run", SMOKE, "--out", str(out),
-                             "--workers", "2", "--runs", "1"], cwd=ROOT, stdout=subprocess.DEVNULL,
+                             "--workers", "2", "--runs", str(runs)], cwd=ROOT, stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, text=True, start_new_session=True)
 
 
@@ -134,11 +126,16 @@ def _wait_for_rows(proc: subprocess.Popen, db: Path, n: int, timeout: float = 24
         time.sleep(0.2)
 
 
-def test_killed_worker_and_killed_campaign_lose_nothing_and_duplicate_nothing(tmp_path):
+def test_two_workers_killed_worker_and_killed_campaign_give_the_one_worker_rows(one_worker, tmp_path):
+    """Identical rows with 1 and 2 workers, also when a worker or the whole campaign is
+    SIGKILLed mid-run and resumed: nothing lost, nothing duplicated."""
+    reference = _figures(one_worker)
+    assert len(reference) == 3 and all(r["status"] == "ok" for r in reference)
     out = tmp_path / "out"
     db = out / "results.sqlite"
-    # 1. SIGKILL one worker mid-run: its run is run again, the campaign completes.
-    proc = _start(out)
+    # 1. SIGKILL one worker mid-run: its run is run again, the campaign completes. With 6
+    # runs on 2 workers both hold a run when the first row arrives.
+    proc = _start(out, runs=2)
     _wait_for_rows(proc, db, 1)
     workers = [p for p in _children(proc.pid) if _is_worker(p)]
     assert workers, "no worker processes found"
@@ -147,12 +144,12 @@ def test_killed_worker_and_killed_campaign_lose_nothing_and_duplicate_nothing(tm
     assert proc.returncode == 0, err[-3000:]
     assert "a worker died" in err
     rows = read_rows(out)
-    assert len(rows) == 3 and all(r["status"] == "ok" for r in rows)
+    assert len(rows) == 6 and all(r["status"] == "ok" for r in rows)
 
     # 2. SIGKILL the whole campaign (parent and workers) mid-run, then resume.
     out2 = tmp_path / "out2"
     db2 = out2 / "results.sqlite"
-    proc = _start(out2)
+    proc = _start(out2, runs=1)
     _wait_for_rows(proc, db2, 1)
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait(timeout=60)
@@ -163,4 +160,5 @@ def test_killed_worker_and_killed_campaign_lose_nothing_and_duplicate_nothing(tm
     rows2 = read_rows(out2)
     assert len(rows2) == 3 and len({(r["scenario_id"], r["run_index"]) for r in rows2}) == 3
     # The per-run figures do not depend on what was killed when.
-    assert _figures(out2) == _figures(out)
+    assert [r for r in _figures(out) if r["run_index"] == 0] == reference
+    assert _figures(out2) == reference

@@ -105,7 +105,8 @@ def test_expert_avoids_stationary_obstacles_and_drives_on(ncap_expert):
 
 def test_expert_keeps_cruising_on_control_runs(ncap_expert):
     # The non-trivial control scenarios (the empty straight roads add nothing but time).
-    wanted = ("control-traffic-other-lanes", "control-curve", "control-junction-left", "control-junction-right")
+    wanted = ("control-traffic-other-lanes", "control-curve", "control-junction-left",
+              "control-junction-right")
     jobs = [j for j in plan_jobs(ncap_expert) if j.scenario_id in wanted]
     assert len(jobs) == len(wanted)
     for job in jobs:

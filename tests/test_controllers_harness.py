@@ -19,21 +19,21 @@ from controllers.maneuvers import MANEUVER_NAMES, build_maneuver, maneuver_origi
 
 # controller, maneuver, speed (m/s) -> bounds on lateral RMS (m), lateral max (m), speed RMS (m/s)
 BOUNDS = {
-    ("mpc", "double_lane_change", 15.0): (0.15, 0.35, 0.2),
-    ("mpc", "slalom", 10.0): (0.15, 0.4, 0.2),
-    ("mpc", "stop_and_go", 8.0): (0.05, 0.1, 0.4),
-    ("mpc", "curve", 15.0): (0.1, 0.2, 0.2),
-    ("mpc", "hard_stop", 15.0): (0.05, 0.1, 0.8),
-    ("nmpc", "double_lane_change", 15.0): (0.15, 0.35, 0.2),
-    ("nmpc", "hard_stop", 15.0): (0.05, 0.2, 0.8),
-    ("pure_pursuit", "double_lane_change", 15.0): (0.35, 0.8, 0.3),
-    ("pure_pursuit", "slalom", 10.0): (0.5, 1.0, 0.4),
-    ("pure_pursuit", "curve", 15.0): (0.25, 0.4, 0.3),
-    ("pure_pursuit", "hard_stop", 15.0): (0.05, 0.1, 2.0),
-    ("stanley", "double_lane_change", 15.0): (0.6, 1.5, 0.4),
-    ("stanley", "slalom", 10.0): (0.8, 1.8, 0.6),
-    ("stanley", "curve", 15.0): (0.35, 0.5, 0.3),
-    ("stanley", "stop_and_go", 8.0): (0.2, 0.8, 0.6),
+    ("mpc", "double_lane_change", 15.0): (0.05, 0.15, 0.1),
+    ("mpc", "slalom", 10.0): (0.05, 0.15, 0.1),
+    ("mpc", "stop_and_go", 8.0): (0.02, 0.05, 0.15),
+    ("mpc", "curve", 15.0): (0.04, 0.08, 0.05),
+    ("mpc", "hard_stop", 15.0): (0.02, 0.05, 0.4),
+    ("nmpc", "double_lane_change", 15.0): (0.05, 0.15, 0.1),
+    ("nmpc", "hard_stop", 15.0): (0.02, 0.05, 0.4),
+    ("pure_pursuit", "double_lane_change", 15.0): (0.05, 0.15, 0.1),
+    ("pure_pursuit", "slalom", 10.0): (0.06, 0.15, 0.1),
+    ("pure_pursuit", "curve", 15.0): (0.04, 0.08, 0.05),
+    ("pure_pursuit", "hard_stop", 15.0): (0.02, 0.05, 0.8),
+    ("stanley", "double_lane_change", 15.0): (0.25, 0.6, 0.1),
+    ("stanley", "slalom", 10.0): (0.4, 1.5, 0.15),
+    ("stanley", "curve", 15.0): (0.12, 0.25, 0.06),
+    ("stanley", "stop_and_go", 8.0): (0.02, 0.05, 0.2),
 }
 
 

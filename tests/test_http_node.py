@@ -23,7 +23,14 @@ import torch
 
 from bridgead.interface import CAMERA_NAMES, Command, EgoState, Observation, Plan, PlanAux
 from bridgead.serve import LEASE_HEADER, NodeServer
-from bridgead.wire import decode_image, encode_image, observation_to_request, request_to_observation
+from bridgead.wire import (
+    WireError,
+    decode_image,
+    encode_image,
+    observation_to_request,
+    request_to_observation,
+    response_to_plan,
+)
 from campaigns.planners.http import HttpPlanner, NodeError
 
 
@@ -136,6 +143,24 @@ def test_request_uses_neuroncap_field_names_and_encodings():
     assert np.array_equal(back.route, obs.route)
 
 
+def test_a_plain_neuroncap_answer_becomes_a_plan():
+    # what a NeuroNCAP model node answers: only NeuroNCAP's keys, boxes without height
+    body = {"trajectory": [[1.0 * k, 0.0] for k in range(1, 7)],
+            "aux_outputs": {"objects_in_bev": [[12.0, -1.0, 4.4, 1.8, 0.2]], "object_classes": ["car"],
+                            "object_scores": [0.7], "object_ids": [3],
+                            "future_trajs": np.zeros((1, 2, 6, 2)).tolist()}}
+    plan = response_to_plan(body)
+    assert plan.trajectory.shape == (6, 2)
+    np.testing.assert_allclose(plan.aux.boxes, [[12.0, -1.0, 0.8, 4.4, 1.8, 1.6, 0.2]])
+    assert plan.aux.track_ids.tolist() == [3] and plan.aux.motion.shape == (1, 2, 6, 2)
+    assert plan.aux.plan_modes is None
+    assert response_to_plan({"trajectory": body["trajectory"], "aux_outputs": {}}).aux is None
+    with pytest.raises(WireError, match="shape"):
+        response_to_plan({"trajectory": [[0.0, 0.0]] * 4, "aux_outputs": {}})
+    with pytest.raises(WireError, match="future_trajs"):
+        response_to_plan(dict(body, aux_outputs=dict(body["aux_outputs"], future_trajs=[[1.0, 2.0]])))
+
+
 # ----------------------------------------------------------------------------- node + planner
 
 def test_planner_through_node_matches_in_process(node):
@@ -192,6 +217,8 @@ def test_reset_clears_the_planner_state(node):
     (b"{not json", 400, "not valid JSON"),
     (b"[1, 2]", 400, "JSON object"),
     (json.dumps({"images": {}}).encode(), 400, "ego2world"),
+    (b"[" * 100_000 + b"]" * 100_000, 400, "nested too deeply"),
+    (b"\xff\xfe not utf-8", 400, "not valid JSON"),
 ])
 def test_malformed_requests_get_4xx_and_node_keeps_serving(node, body, status, words):
     server, _ = node
@@ -214,6 +241,7 @@ def test_bad_fields_are_named(node):
         assert code == 400 and words in answer["error"], (name, answer)
 
 
+@pytest.mark.filterwarnings("ignore:Detected pickle protocol")   # torch notes the foreign pickle
 def test_pickled_objects_are_refused_not_unpickled(node):
     server, _ = node
 
@@ -308,6 +336,9 @@ def test_a_leased_node_refuses_a_second_run_until_released(node):
     # the raw protocol says 409
     code, answer = post(server.url + "/reset", b"{}", headers={LEASE_HEADER: "someone-else"})
     assert code == 409 and "busy" in answer["error"]
+    # a client without a token (NeuroNCAP's own) is refused too while the run lasts
+    infer = json.dumps(observation_to_request(make_observation())).encode()
+    assert post(server.url + "/infer", infer)[0] == 409
     first.close()
     second.reset()
     assert second.url == server.url

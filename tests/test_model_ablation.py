@@ -65,3 +65,10 @@ def test_memory_size_and_horizons_are_configuration():
     assert model.memory.frames == 2 and model.motion.block.t_hist == 4 and model.planning.block.t_hist == 2
     with pytest.raises(ValueError, match="t_m2m"):
         get_config("cpu", memory_frames=3, t_m2m=10)
+    # K = 0: no memory at all, the model still runs
+    no_memory = BASE.replace(memory_frames=0)
+    model = BridgeAD(no_memory)
+    with torch.no_grad():
+        for frame in range(2):
+            out = model(**model_inputs(no_memory, frame=frame))
+    assert model.memory.state is None and torch.isfinite(out["plan"]).all()

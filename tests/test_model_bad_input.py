@@ -44,6 +44,7 @@ CASES = {
                       "ego2world is not a rigid pose"),
     "singular camera": (dict(cam2ego=lambda t: t * 0.0 + torch.eye(4) * torch.tensor([1.0, 0.0, 1.0, 1.0])),
                         "cam2ego is not a rigid pose"),
+    "8-bit range": (dict(images=lambda t: t * 255.0), r"images must be floats in \[0, 1\]"),
     "bad command": (dict(command=lambda t: t + 5), "command values"),
     "ego status width": (dict(ego_status=lambda t: t[:, :2]), "ego_status has shape"),
     "zero focal length": (dict(intrinsics=lambda t: t * 0.0), "focal length"),

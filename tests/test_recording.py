@@ -76,7 +76,16 @@ def test_one_recording_per_run(recorded):
     assert [f.name for f in files] == ["parked-car__000.rrd"]
     reader = RrdReader(files[0])
     assert len(reader.recordings()) == 1
-    assert len(reader.blueprints()) == 1       # the default layout travels with the file
+    (blueprint,) = reader.blueprints()          # the default layout travels with the file
+    views = set()
+    for chunk in reader.stream(store=blueprint):
+        batch = chunk.to_record_batch()
+        if "ViewBlueprint:class_identifier" in batch.schema.names:
+            kind = batch.column("ViewBlueprint:class_identifier").to_pylist()[0][0]
+            origin = batch.column("ViewBlueprint:space_origin").to_pylist()[0][0]
+            views.add((kind, origin))
+    # opening the file shows the six cameras and the bird's-eye scene at once
+    assert {("2D", f"cameras/{cam}") for cam in CAMERA_NAMES} | {("3D", "world")} <= views
 
 
 def test_expected_entities_on_the_sim_time_timeline(recorded):

@@ -114,6 +114,14 @@ def test_predicted_motion_timing_decides():
     assert not check_modes(aux, EGO).collides[0]
 
 
+def test_a_free_choice_of_the_planner_is_kept():
+    # the planner chose a lower-scored mode (e.g. within its command's group): free, so kept
+    aux = aux_with([straight(), swerve()], [0.9, 0.1], np.zeros((0, 7)), chosen=1)
+    assert check_modes(aux, EGO).chosen == 1
+    aux = aux_with([straight(), swerve(), swerve(lateral=-3.5)], [0.9, 0.1, 0.5], [PARKED_AHEAD], chosen=0)
+    assert check_modes(aux, EGO).chosen == 2      # the colliding choice goes to the best free mode
+
+
 def test_candidate_mask_restricts_the_choice():
     aux = aux_with([straight(), swerve(), swerve(lateral=-3.5)], [0.9, 0.5, 0.1], [PARKED_AHEAD])
     res = check_modes(aux, EGO, candidates=np.array([True, False, True]))

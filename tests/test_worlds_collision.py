@@ -59,3 +59,25 @@ def test_offroad_detection():
     assert w.is_offroad()
     w.place_ego(VehicleState(st.x + 5, -4.0, 0.0, 10.0))  # in the outer lane, 0.3 m inside the edge
     assert not w.is_offroad()
+
+
+@pytest.mark.parametrize("l, hits", [(1.325, False), (1.10, True)])
+def test_near_miss_is_not_a_collision(l, hits):
+    """A pedestrian whose box stands 0.1 m beside the body's side is passed without contact
+    (the tyre spheres are wider than the body but do not touch actors); 0.125 m overlap hits."""
+    spec = ActorSpec("pedestrian", [(0.0, 20.0, l)])
+    w = build_world("straight", actors=[spec], ego_speed=10.0, render_size=None)
+    assert (_drive_until_collision(w, limit_s=3.0) is not None) == hits
+
+
+def test_runs_are_deterministic():
+    def run():
+        spec = ActorSpec("cyclist", [(0.0, 30.0, -5.0), (3.0, 30.0, 2.0)])
+        w = build_world("curve", actors=[spec], ego_speed=9.0, render_size=None)
+        states = [w.step(Actuation(0.02 * (i % 7), 0.5)) for i in range(1500)]
+        return states, w.collision
+    (a, ca), (b, cb) = run(), run()
+    assert a == b  # bitwise-equal states, step by step
+    assert (ca is None) == (cb is None)
+    if ca is not None:
+        assert (ca.time, ca.impact_speed) == (cb.time, cb.impact_speed)

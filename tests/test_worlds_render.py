@@ -125,3 +125,29 @@ def test_render_then_torch_optimiser_in_a_fresh_process():
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, env=env)
     assert r.returncode == 0, r.stderr[-2000:]
     assert r.stdout.startswith("ok")
+
+
+@pytest.mark.parametrize("camera, x", [("CAM_FRONT", 12.0), ("CAM_FRONT", 25.0), ("CAM_BACK", -12.0)])
+def test_projection_of_centre_line_matches_paint(scene, camera, x):
+    """The solid centre line (0.15 m wide at y = +1.75 m) appears where the map puts it."""
+    w, images = scene
+    K, T = w.calibration()[camera]
+    u, v = _project(K, T, [(x, 1.75, 0.01)])[0]
+    row = images[camera][int(v)].astype(int).sum(axis=1)  # brightness along the image row
+    lo, hi = int(u) - 8, int(u) + 9
+    peak = lo + int(np.argmax(row[lo:hi]))
+    assert abs(peak + 0.5 - u) <= 2.0
+    assert row[peak] > 1.8 * np.median(row[lo:hi])  # paint, not asphalt
+
+
+def test_worlds_sharing_the_gl_context_render_their_own_scenes(scene):
+    w, images = scene
+    other = build_world("curve", ego_speed=0.0, render_size=(W, H))
+    try:
+        theirs = other.render()
+        again = w.render()
+    finally:
+        other.close()
+    assert np.array_equal(again["CAM_FRONT"], images["CAM_FRONT"])
+    assert not np.array_equal(theirs["CAM_FRONT"], images["CAM_FRONT"])
+    assert np.array_equal(w.render()["CAM_BACK"], images["CAM_BACK"])  # still fine after the other closed

@@ -127,3 +127,17 @@ def test_full_lock_at_speed_stays_on_its_wheels(plant):
         a_max = max(a_max, float(np.linalg.norm(v_cog(st) - v0)) / 0.05)  # planar, m/s^2
         assert abs(plant.world.data.qpos[2]) < 0.05
     assert a_max < 1.15 * plant.params.tyre_friction * 9.81
+
+
+def test_vehicle_check_cli_json(capsys):
+    import json
+
+    from bridgead.cli import main
+    assert main(["vehicle-check", "--json", "--quick"]) == 0
+    out = json.loads(capsys.readouterr().out)  # one JSON object, nothing else on stdout
+    for key in ("braking_decel_mps2", "stopping_distance_m", "straight_drift_m", "top_speed_mps",
+                "cornering", "understeer_gradient_rad_per_mps2", "steering_behaviour"):
+        assert key in out
+    assert 7.0 <= out["braking_decel_mps2"] <= 10.0
+    assert out["top_speed_mps"] > 40.0
+    assert all(abs(row["yaw_rate_ratio"] - 1.0) < 0.1 for row in out["cornering"])

@@ -10,7 +10,8 @@ truth box plus visual geoms that give each kind a distinct look.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+import numbers
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -43,7 +44,6 @@ class ActorSpec:
     yaw: float = 0.0
     target: bool = False
     actor_id: int | None = None
-    extra: dict = field(default_factory=dict)
 
     def validate(self, index: int = 0) -> None:
         """Raise WorldError naming the problem in this spec (index: its position in the list)."""
@@ -62,7 +62,7 @@ class ActorSpec:
         if np.any(np.diff(wps[:, 0]) <= 0):
             i = int(np.argmax(np.diff(wps[:, 0]) <= 0)) + 1
             raise WorldError(f"{who}: waypoint times not strictly increasing at waypoint {i}")
-        if not isinstance(self.yaw, (int, float)) or not math.isfinite(self.yaw):
+        if not isinstance(self.yaw, numbers.Real) or not math.isfinite(self.yaw):
             raise WorldError(f"{who}: yaw must be a finite number (rad), got {self.yaw!r}")
         bad_id = not isinstance(self.actor_id, (int, np.integer)) or self.actor_id < 0
         if self.actor_id is not None and bad_id:

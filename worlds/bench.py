@@ -73,6 +73,13 @@ def render_figures(repeats: int) -> dict:
         naive.append(time.perf_counter() - t1)
         times.append(t1 - t0)
     world.close()
+    # A campaign builds a world per run: the next world's build and first frame.
+    t0 = time.perf_counter()
+    nxt = build_world("junction", actors=_traffic(10), ego_speed=12.0, render_size=RENDER_SIZE)
+    t1 = time.perf_counter()
+    nxt.render()
+    t2 = time.perf_counter()
+    nxt.close()
     n = 2 * repeats
     return {
         "render_ms_per_frame_set": 1000 * statistics.median(times),
@@ -86,6 +93,8 @@ def render_figures(repeats: int) -> dict:
         "render_read_pixels_ms": 1000 * split.get("read_pixels", 0.0) / repeats,
         "render_first_frame_s": first,          # GL context, upload, first frame
         "render_torch_preload_s": torch_s,     # import torch, torch._dynamo (once per process)
+        "world_build_next_s": t1 - t0,         # build_world of a further world in the process
+        "render_first_frame_next_world_s": t2 - t1,
         "render_size": f"{RENDER_SIZE[0]}x{RENDER_SIZE[1]}",
     }
 

@@ -12,6 +12,7 @@ from worlds.surfaces import Surfaces
 from worlds.vehicle import (
     BIT_EGO,
     BIT_GROUND,
+    BIT_TYRE,
     VehicleParams,
     car_actuators_xml,
     car_body_xml,
@@ -103,6 +104,20 @@ def ground_quads(layout: WorldLayout) -> Surfaces:
     return surf
 
 
+_VISUALS_CACHE: dict[str, tuple[str, str]] = {}
+
+
+def _static_visuals(layout: WorldLayout) -> tuple[str, str]:
+    """(asset xml, geom xml) of a layout's road and ground meshes, built once per world
+    name and process (about 0.3 s of Python otherwise; layouts are fixed by their name)."""
+    if layout.name not in _VISUALS_CACHE:
+        surfaces = Surfaces()
+        for mat, quads in list(layout.surfaces.quads.items()) + list(ground_quads(layout).quads.items()):
+            surfaces.quads[mat].extend(quads)
+        _VISUALS_CACHE[layout.name] = _mesh_xml(surfaces)
+    return _VISUALS_CACHE[layout.name]
+
+
 def build_mjcf(layout: WorldLayout, params: VehicleParams, ego_pos: tuple[float, float, float],
                camera_xml: str = "", actor_bodies: str = "", actor_assets: str = "",
                render_size: tuple[int, int] | None = None, visuals: bool = True) -> str:
@@ -111,13 +126,7 @@ def build_mjcf(layout: WorldLayout, params: VehicleParams, ego_pos: tuple[float,
     x0, y0, x1, y1 = layout.bounds
     cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
     hx, hy = (x1 - x0) / 2, (y1 - y0) / 2
-    if visuals:
-        surfaces = Surfaces()
-        for mat, quads in list(layout.surfaces.quads.items()) + list(ground_quads(layout).quads.items()):
-            surfaces.quads[mat].extend(quads)
-        mesh_assets, mesh_geoms = _mesh_xml(surfaces)
-    else:
-        mesh_assets, mesh_geoms = "", ""
+    mesh_assets, mesh_geoms = _static_visuals(layout) if visuals else ("", "")
     w, h = render_size if render_size else (640, 480)
     return f"""<mujoco model="world_{layout.name}">
 <compiler angle="radian" autolimits="true"/>
@@ -138,7 +147,7 @@ def build_mjcf(layout: WorldLayout, params: VehicleParams, ego_pos: tuple[float,
          diffuse="0.5 0.5 0.5" specular="0.1 0.1 0.1"/>
   <!-- The plane is for contact only (infinite); the visible ground is the grass mesh. -->
   <geom name="ground" type="plane" pos="{cx} {cy} 0" size="{hx} {hy} {PLANE_GRID}" group="3" rgba="0 0 0 0"
-        contype="{BIT_GROUND}" conaffinity="{BIT_EGO}" condim="3" friction="1.0 0.005 0.0001"/>
+        contype="{BIT_GROUND}" conaffinity="{BIT_EGO | BIT_TYRE}" condim="3" friction="1.0 0.005 0.0001"/>
   {mesh_geoms}
   {car_body_xml(params, ego_pos, camera_xml)}
   {actor_bodies}

@@ -235,7 +235,5 @@ class Path:
         s0 = self.s_start if s0 is None else float(s0)
         s1 = self.s_end if s1 is None else float(s1)
         n = max(2, int(math.ceil(abs(s1 - s0) / ds)) + 1)
-        return np.array([self.position(s, l) for s in np.linspace(s0, s1, n)])
-
-    def is_straight(self) -> bool:
-        return all(isinstance(seg, StraightSegment) for seg in self.segments)
+        ss = np.linspace(s0, s1, n)
+        return self.positions(ss, np.full(n, float(l)))

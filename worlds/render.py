@@ -27,12 +27,30 @@ def preload_torch() -> None:
         pass
 
 
+_SHARED_GL = None  # one EGL context per process, shared by every world's renderer
+
+
+def _gl_context():
+    """The process's GL context (created on first use, after torch is loaded). A fresh
+    context per world cost ~0.3 s: the first MjrContext made in a new context is slow,
+    later ones in the same context take ~0.02 s. Each renderer draws into its own
+    MjrContext's offscreen buffer, so the context's own size does not matter."""
+    global _SHARED_GL
+    if _SHARED_GL is None:
+        preload_torch()
+        if os.environ.get("MUJOCO_GL", "egl") == "egl":
+            from mujoco.egl import GLContext  # explicit, in case mujoco was imported before MUJOCO_GL was set
+        else:
+            from mujoco import GLContext
+        _SHARED_GL = GLContext(64, 64)
+    return _SHARED_GL
+
+
 class RigRenderer:
     """Renders the rig's cameras of a model (cameras named as CAMERA_NAMES) at W x H."""
 
     def __init__(self, model, data, width: int, height: int):
         os.environ.setdefault("MUJOCO_GL", "egl")
-        preload_torch()
         import mujoco
 
         self._mj = mujoco
@@ -42,11 +60,7 @@ class RigRenderer:
         if model.vis.global_.offwidth < self.width or model.vis.global_.offheight < n * self.height:
             raise ValueError(f"offscreen buffer {model.vis.global_.offwidth}x{model.vis.global_.offheight} "
                              f"smaller than {self.width}x{n * self.height}")
-        if os.environ.get("MUJOCO_GL", "egl") == "egl":
-            from mujoco.egl import GLContext  # explicit, in case mujoco was imported before MUJOCO_GL was set
-        else:
-            GLContext = mujoco.GLContext
-        self.gl = GLContext(self.width, n * self.height)
+        self.gl = _gl_context()
         self.gl.make_current()
         self.scene = mujoco.MjvScene(model, maxgeom=2000)
         self.option = mujoco.MjvOption()
@@ -69,6 +83,7 @@ class RigRenderer:
         receives the seconds spent in scene update, the six mjr_render calls and the read."""
         mj = self._mj
         self.gl.make_current()
+        mj.mjr_setBuffer(mj.mjtFramebuffer.mjFB_OFFSCREEN, self.context)  # the context is shared
         t0 = time.perf_counter()
         mj.mjv_updateScene(self.model, self.data, self.option, None, self.cameras[0],
                            mj.mjtCatBit.mjCAT_ALL, self.scene)
@@ -94,6 +109,7 @@ class RigRenderer:
         update, a render into the bottom viewport and a pixel read."""
         mj = self._mj
         self.gl.make_current()
+        mj.mjr_setBuffer(mj.mjtFramebuffer.mjFB_OFFSCREEN, self.context)
         out = {}
         one = np.empty((self.height, self.width, 3), dtype=np.uint8)
         for name, cam in zip(CAMERA_NAMES, self.cameras, strict=True):
@@ -105,7 +121,8 @@ class RigRenderer:
         return out
 
     def close(self) -> None:
+        """Free this renderer's GL resources (the shared context stays for the next world)."""
         if self.gl is not None:
+            self.gl.make_current()
             self.context.free()
-            self.gl.free()
             self.gl = None

@@ -62,6 +62,5 @@ class Surfaces:
         verts = quads.reshape(-1, 3)
         base = np.arange(len(quads))[:, None] * 4
         faces = np.concatenate([base + np.array([0, 1, 2]), base + np.array([0, 2, 3])], axis=0)
-        uv = verts[:, :2] * uv_scale
-        # Vertical faces: map (along, height) so their texture does not smear.
+        uv = verts[:, :2] * uv_scale  # planar mapping (kerb faces are untextured)
         return verts, faces.astype(int), uv

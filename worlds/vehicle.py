@@ -23,9 +23,11 @@ import numpy as np
 
 from controllers.interface import Actuation, VehicleState
 
-# Collision bit masks (contype / conaffinity): the ground touches the ego only, actors
-# touch the ego only, the ego's parts never touch each other.
-BIT_GROUND, BIT_EGO, BIT_ACTOR = 1, 2, 4
+# Collision bit masks (contype / conaffinity): the tyres touch the ground only; the body
+# touches the ground and the actors; actors touch the body only; the car's parts never
+# touch each other. (The tyre spheres stand 0.2 m out of the body's sides, wider than
+# real tyres: letting them hit actors would count near misses as collisions.)
+BIT_GROUND, BIT_EGO, BIT_ACTOR, BIT_TYRE = 1, 2, 4, 8
 GRAVITY = 9.81
 
 
@@ -111,6 +113,7 @@ def car_body_xml(p: VehicleParams, pos: tuple[float, float, float] = (0.0, 0.0, 
     cg = (p.cog_to_rear, 0.0, p.cog_height)
     half = p.track / 2
     col = f'contype="{BIT_EGO}" conaffinity="{BIT_GROUND}"'
+    tyre_col = f'contype="{BIT_TYRE}" conaffinity="{BIT_GROUND}"'
     vis = 'contype="0" conaffinity="0" group="1" mass="0"'
     wheels = []
     front_share = p.cog_to_rear / p.wheelbase
@@ -130,7 +133,7 @@ def car_body_xml(p: VehicleParams, pos: tuple[float, float, float] = (0.0, 0.0, 
             f'<joint name="{name}_spin_{w}" type="hinge" axis="0 1 0" damping="0.01"/>'
             f'<inertial pos="0 0 0" mass="{p.wheel_mass}" diaginertia="{0.6 * p.wheel_spin_inertia:.4f} '
             f'{p.wheel_spin_inertia:.4f} {0.6 * p.wheel_spin_inertia:.4f}"/>'
-            f'<geom name="{name}_tyre_{w}" type="sphere" size="{r}" {col} condim="3" '
+            f'<geom name="{name}_tyre_{w}" type="sphere" size="{r}" {tyre_col} condim="3" '
             f'friction="{p.tyre_friction} 0.005 0.0001" rgba="0 0 0 0" group="3"/>'
             f'<geom type="cylinder" size="{r} {p.wheel_width / 2}" euler="1.5708 0 0" {vis} material="tyre"/>'
             f'<geom type="box" size="{r * 0.55} {p.wheel_width / 2 + 0.005} 0.04" {vis} material="rim"/>'

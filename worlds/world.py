@@ -7,7 +7,9 @@ half-built exists. `World.step` advances one physics step (2 ms).
 
 from __future__ import annotations
 
+import functools
 import math
+import numbers
 from dataclasses import dataclass
 
 import mujoco
@@ -52,10 +54,17 @@ class ActorState:
     height: float
 
 
+@functools.cache
+def _cached_layout(name: str) -> WorldLayout:
+    return LAYOUTS[name]()
+
+
 def _layout(name: str) -> WorldLayout:
+    """The static layout of a world, built once per process and shared by its worlds
+    (treat `World.map`, `World.route` and `World.layout` as read-only)."""
     if name not in LAYOUTS:
         raise WorldError(f"unknown world {name!r}; known worlds: {', '.join(WORLD_NAMES)}")
-    return LAYOUTS[name]()
+    return _cached_layout(name)
 
 
 def validate_actors(layout: WorldLayout, actors: list[ActorSpec]) -> list[ActorSpec]:
@@ -83,8 +92,7 @@ def validate_actors(layout: WorldLayout, actors: list[ActorSpec]) -> list[ActorS
         if spec.actor_id is None:
             while next_id in used:
                 next_id += 1
-            spec = ActorSpec(spec.kind, list(spec.waypoints), spec.yaw, spec.target, next_id,
-                             dict(spec.extra))
+            spec = ActorSpec(spec.kind, list(spec.waypoints), spec.yaw, spec.target, next_id)
             used.add(next_id)
         out.append(spec)
     return out
@@ -100,15 +108,16 @@ def build_world(name: str, route: str | None = None, actors: list[ActorSpec] | t
     route_name = layout.default_route if route is None else route
     if route_name not in layout.routes:
         raise WorldError(f"world {name!r} has no route {route_name!r}; routes: {', '.join(layout.routes)}")
-    if not (isinstance(ego_speed, (int, float)) and math.isfinite(ego_speed) and 0.0 <= ego_speed <= 60.0):
+    real = isinstance(ego_speed, numbers.Real) and not isinstance(ego_speed, bool)
+    if not (real and math.isfinite(ego_speed) and 0.0 <= ego_speed <= 60.0):
         raise WorldError(f"ego_speed must be a number in [0, 60] m/s, got {ego_speed!r}")
     if render_size is not None:
         try:
             w, h = (int(v) for v in render_size)
         except (TypeError, ValueError):
             raise WorldError(f"render_size must be (width, height) or None, got {render_size!r}") from None
-        if not (16 <= w <= 4096 and 16 <= h <= 4096):
-            raise WorldError(f"render_size {render_size} out of range (16..4096 pixels each)")
+        if not (16 <= w <= 4096 and 16 <= h <= 2048):  # six heights stack in one GL buffer
+            raise WorldError(f"render_size {render_size} out of range (width 16..4096, height 16..2048)")
         render_size = (w, h)
     specs = validate_actors(layout, list(actors))
     return World(layout, route_name, specs, float(ego_speed), render_size, vehicle or VehicleParams())

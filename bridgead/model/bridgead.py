@@ -211,6 +211,10 @@ def validate_inputs(cfg: BridgeADConfig, images: torch.Tensor, intrinsics: torch
     for name, t in tensors.items():
         if t.is_floating_point() and not bool(torch.isfinite(t).all()):
             raise ValueError(f"{name} contains NaN or infinite values")
+    lo, hi = float(images.min()), float(images.max())
+    if lo < -1e-3 or hi > 1.0 + 1e-3:
+        raise ValueError(f"images must be floats in [0, 1], got values in [{lo:.3g}, {hi:.3g}] "
+                         "(divide 8-bit images by 255)")
     if bool(((command < 0) | (command >= cfg.num_commands)).any()):
         raise ValueError("command values must be 0 (right), 1 (left) or 2 (straight), "
                          f"got {command.tolist()}")

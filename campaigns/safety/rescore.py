@@ -108,6 +108,8 @@ def check_modes(aux: PlanAux, ego: EgoFootprint, params: RescoreParams = Rescore
     """Check every planning mode of `aux` against the predicted agents and re-score.
 
     candidates: optional (M,) bool, the modes eligible for the current command (all when None).
+    The planner's own choice (`aux.chosen_mode`) stays when it is free: only colliding
+    modes are dropped, so a free road never changes the plan.
     """
     modes = np.asarray(aux.plan_modes, dtype=float)                    # (M, T, 2)
     m, steps = modes.shape[:2]
@@ -126,7 +128,11 @@ def check_modes(aux: PlanAux, ego: EgoFootprint, params: RescoreParams = Rescore
     if not all_collide:
         scores = scores - SCORE_PENALTY * (collides & eligible)
     masked = np.where(eligible, scores, -np.inf)
-    return ModeCheck(collides=collides, first_step=first, scores=scores, chosen=int(np.argmax(masked)),
+    chosen = int(np.argmax(masked))
+    original = aux.chosen_mode
+    if original is not None and 0 <= original < m and (not collides[original] or all_collide):
+        chosen = int(original)
+    return ModeCheck(collides=collides, first_step=first, scores=scores, chosen=chosen,
                      all_collide=all_collide)
 
 
