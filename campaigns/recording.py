@@ -408,6 +408,35 @@ def measure_overhead(campaign_path: str, repeats: int = 5, checkpoint: str | Non
             "rerun_log_s_p50": statistics.median(log_s), "rrd_bytes": float(size), "repeats": float(repeats)}
 
 
+OVERHEAD_CAMPAIGN = """
+name: rerun-overhead
+seed: 1
+runs_per_scenario: 1
+duration_s: 6
+planner: {name: bridgead}
+controller: {name: mpc}
+scenarios:
+  - id: parked-car
+    type: stationary
+    world: straight
+    ego: {speed_mps: 10}
+    actors:
+      - kind: car
+        target: true
+        waypoints: [[0.0, 80.0, 0.0]]
+"""
+
+
+def bench_section(quick: bool = False) -> dict[str, float]:
+    """Figures for `bridgead bench` (a campaigns section may merge them): the recorder's
+    overhead on a 6 s `bridgead` run, medians of 2 (quick) or 5 alternating repeats."""
+    import tempfile
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "overhead.yaml"
+        path.write_text(OVERHEAD_CAMPAIGN)
+        return measure_overhead(str(path), repeats=2 if quick else 5, out_dir=str(Path(tmp) / "out"))
+
+
 if __name__ == "__main__":
     import argparse
     import json
@@ -418,8 +447,11 @@ if __name__ == "__main__":
     import torch._dynamo  # noqa: F401  (before any EGL context: DESIGN.md, known pitfalls)
     torch.set_num_threads(1)
     parser = argparse.ArgumentParser(description="rerun logging overhead of one closed-loop run")
-    parser.add_argument("campaign")
+    parser.add_argument("campaign", nargs="?", help="campaign YAML (default: a 6 s bridgead run)")
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--checkpoint", default=None)
     cli = parser.parse_args()
-    print(json.dumps(measure_overhead(cli.campaign, cli.repeats, cli.checkpoint)))
+    if cli.campaign is None:
+        print(json.dumps(bench_section(quick=cli.repeats < 5)))
+    else:
+        print(json.dumps(measure_overhead(cli.campaign, cli.repeats, cli.checkpoint)))

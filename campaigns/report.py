@@ -135,6 +135,7 @@ def plot_impact_speeds(rows: list[dict[str, Any]], path: Path) -> None:
 def plot_bev(out_dir: Path, scenario_id: str, rows: list[dict[str, Any]], path: Path) -> bool:
     """Bird's-eye view of ego and target trajectories of a scenario's runs; x marks collisions."""
     from campaigns.executors import trajectory_path
+    from campaigns.footprints import rectangle
     plt = _plt()
     fig, ax = plt.subplots(figsize=(7.0, 3.6))
     drawn = 0
@@ -149,9 +150,13 @@ def plot_bev(out_dir: Path, scenario_id: str, rows: list[dict[str, Any]], path: 
             if "ref_ego" in d and drawn == 0:
                 ax.plot(d["ref_ego"][:, 1], d["ref_ego"][:, 2], ":", color="grey", lw=1.0, label="no_action")
             if d["target"].size:
-                tgt = d["target"]
+                tgt = d["target"]                          # (K, 6): t, x, y, yaw, length, width
                 ax.plot(tgt[:, 1], tgt[:, 2], "--", color=color, lw=0.9, alpha=0.7)
-                ax.plot(tgt[-1, 1], tgt[-1, 2], "s", color=color, ms=4)
+                box = rectangle(*tgt[-1, 1:4], *tgt[-1, 4:6])
+                ax.fill(box[:, 0], box[:, 1], color=color, alpha=0.35)
+            if "ref_collision" in d:
+                c = d["ref_collision"]
+                ax.plot(c[0], c[1], "x", color="grey", ms=6, mew=1.5)
             if "collision" in d:
                 c = d["collision"]
                 ax.plot(c[0], c[1], "x", color="red", ms=9, mew=2)
@@ -162,7 +167,8 @@ def plot_bev(out_dir: Path, scenario_id: str, rows: list[dict[str, Any]], path: 
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x (east), m")
     ax.set_ylabel("y (north), m")
-    ax.set_title(f"{scenario_id}: ego (solid), target (dashed), collision (x)", fontsize=9)
+    ax.set_title(f"{scenario_id}\nego solid, target dashed (box: at the end), no_action dotted; "
+                 "x: collision (grey: no_action's)", fontsize=8)
     ax.grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(path, dpi=100)

@@ -114,7 +114,11 @@ class FastFunction:
         self._scatter = []
         for i in range(self.n_out):
             rows, cols = f.sparsity_out(i).get_triplet()
-            self._scatter.append((np.asarray(rows, dtype=np.int64), np.asarray(cols, dtype=np.int64)))
+            # flat positions in a C-ordered dense output
+            self._scatter.append(np.asarray(rows, dtype=np.int64) * self._out_shapes[i][1]
+                                 + np.asarray(cols, dtype=np.int64))
+        # column-major input buffers, filled in place on every call
+        self._in_bufs = [np.zeros((s[1], s[0])) for s in self._in_shapes]
         self._arg = (ctypes.c_void_p * max(1, f.sz_arg()))()
         self._res = (ctypes.c_void_p * max(1, f.sz_res()))()
         for i, buf in enumerate(self._out_bufs):
@@ -131,17 +135,15 @@ class FastFunction:
             out = self.f(*inputs)
             out = [out] if self.n_out == 1 else list(out)
             return [o.full() for o in out]
-        keep = []
         for i, x in enumerate(inputs):
-            # CasADi is column-major: a C-contiguous copy of the transpose has that layout
-            col_major = np.ascontiguousarray(np.asarray(x, dtype=np.float64).reshape(self._in_shapes[i]).T)
-            keep.append(col_major)
-            self._arg[i] = col_major.ctypes.data
+            # CasADi is column-major: the transpose of a C-ordered buffer has that layout
+            self._in_bufs[i][...] = np.asarray(x, dtype=np.float64).reshape(self._in_shapes[i]).T
+            self._arg[i] = self._in_bufs[i].ctypes.data
         if self._fn(self._arg, self._res, self._iw_p, self._w_p, 0) != 0:
             raise RuntimeError(f"compiled {self.f.name()} failed")
         outs = []
-        for buf, shape, (rows, cols) in zip(self._out_bufs, self._out_shapes, self._scatter, strict=True):
+        for buf, shape, flat in zip(self._out_bufs, self._out_shapes, self._scatter, strict=True):
             dense = np.zeros(shape)
-            dense[rows, cols] = buf
+            dense.ravel()[flat] = buf
             outs.append(dense)
         return outs

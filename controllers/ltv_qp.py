@@ -82,6 +82,19 @@ class LTVQP:
         if not all(hasattr(self._raw, a) for a in ("update_data_vec", "update_data_mat", "solve", "info")):
             self._raw = None
         self._osqp_inf = float(osqp.constant("OSQP_INFTY")) if self._raw is not None else np.inf
+        # q positions written every step
+        k = np.arange(1, self.N + 1)
+        self._q_x, self._q_y = self.z_col(k, self._ix), self.z_col(k, self._iy)
+        self._q_yaw, self._q_v = self.z_col(k, self._iyaw), self.z_col(k, self._iv)
+        self._q_steer = self.u_col(np.arange(self.N), 0)
+        self._q_u0 = self.u_col(0, np.arange(self.nu))
+        self._w_lon_sw = self.c.weights.longitudinal * self._stage_w
+        self._w_lat_sw = self.c.weights.lateral * self._stage_w
+        self._w_yaw_sw = 2 * self.c.weights.heading * self._stage_w
+        self._w_v_sw = 2 * self.c.weights.speed * self._stage_w
+        self._w_steer2 = 2 * self.c.weights.steer
+        self._l_clip = np.empty(self.m)
+        self._u_clip = np.empty(self.m)
 
     # -- structure --------------------------------------------------------------------
     def u_col(self, k: int | np.ndarray, j: int | np.ndarray) -> np.ndarray:
@@ -210,8 +223,6 @@ class LTVQP:
         """Write this step's data. A_all (nx, nx N), B_all (nx, nu N), C_all (nx, N) as
         returned by the model's rollout function; u_prev (nu,) the last applied input."""
         nx, nu, N = self.nx, self.nu, self.N
-        w = self.c.weights
-        sw = self._stage_w
         # dynamics values
         self.Ax[self._idx_A] = -A_all.reshape(nx, N, nx).transpose(1, 0, 2)
         self.Ax[self._idx_B] = -B_all.reshape(nx, N, nu).transpose(1, 0, 2)
@@ -225,25 +236,28 @@ class LTVQP:
         self.u[self.r_rates:self.r_rates + nu] = u_prev + self._rate_lim[:nu]
         # position error in the reference frame: Q = R' diag(w_lon, w_lat) R
         c, s = np.cos(ref.yaw), np.sin(ref.yaw)
-        qxx = (w.longitudinal * c * c + w.lateral * s * s) * sw
-        qxy = (w.longitudinal - w.lateral) * c * s * sw
-        qyy = (w.longitudinal * s * s + w.lateral * c * c) * sw
+        cc, ss, cs = c * c, s * s, c * s
+        wl, wt = self._w_lon_sw, self._w_lat_sw
+        qxx = wl * cc + wt * ss
+        qxy = (wl - wt) * cs
+        qyy = wl * ss + wt * cc
         self.Px[self._idx_xx] = 2 * qxx
         self.Px[self._idx_xy] = 2 * qxy
         self.Px[self._idx_yy] = 2 * qyy
         q = self.q
-        q[:] = 0.0
-        k = np.arange(1, N + 1)
+        q.fill(0.0)
         xr, yr = ref.xy[:, 0], ref.xy[:, 1]
-        q[self.z_col(k, self._ix)] = -2 * (qxx * xr + qxy * yr)
-        q[self.z_col(k, self._iy)] = -2 * (qxy * xr + qyy * yr)
-        q[self.z_col(k, self._iyaw)] = -2 * w.heading * sw * ref.yaw
-        q[self.z_col(k, self._iv)] = -2 * w.speed * sw * ref.v
-        q[self.u_col(np.arange(N), 0)] = -2 * w.steer * ref.delta_ff
-        q[self.u_col(0, np.arange(nu))] += -2 * self._rate_w * u_prev
+        q[self._q_x] = -2 * (qxx * xr + qxy * yr)
+        q[self._q_y] = -2 * (qxy * xr + qyy * yr)
+        q[self._q_yaw] = -self._w_yaw_sw * ref.yaw
+        q[self._q_v] = -self._w_v_sw * ref.v
+        q[self._q_steer] = -self._w_steer2 * ref.delta_ff
+        q[self._q_u0] -= 2 * self._rate_w * u_prev
         if self._raw is not None:
             inf = self._osqp_inf
-            self._raw.update_data_vec(q=q, l=np.maximum(self.l, -inf), u=np.minimum(self.u, inf))
+            np.maximum(self.l, -inf, out=self._l_clip)
+            np.minimum(self.u, inf, out=self._u_clip)
+            self._raw.update_data_vec(q=q, l=self._l_clip, u=self._u_clip)
             self._raw.update_data_mat(P_x=self.Px, P_i=None, A_x=self.Ax, A_i=None)
         else:
             self.solver.update(q=q, l=self.l, u=self.u, Px=self.Px, Ax=self.Ax)

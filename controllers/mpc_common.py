@@ -36,14 +36,15 @@ class HorizonReference:
 
 def horizon_reference(path: TimedPath, t_now: float, config: MPCConfig, car_yaw: float) -> HorizonReference:
     n, h = config.horizon_steps, config.step_s
-    times = t_now + h * np.arange(1, n + 1)
-    xy, yaw, v, kappa = path.sample(times)
-    yaw = yaw + 2 * math.pi * np.round((car_yaw - yaw[0]) / (2 * math.pi))
+    times = t_now + h * np.arange(0, n + 1)                  # stage starts 0..N
+    xy_all, yaw_all, v_all, kappa_all = path.sample(times)
+    xy, yaw, v = xy_all[1:], yaw_all[1:], v_all[1:]
+    yaw = yaw + 2 * math.pi * round((car_yaw - yaw[0]) / (2 * math.pi))
     veh = config.vehicle
     # the input u_k acts during stage k..k+1: feed it the curvature at the start of that stage
-    _, _, v0, kappa0 = path.sample(times - h)
+    v0, kappa0 = v_all[:-1], kappa_all[:-1]
     delta_ff = np.arctan((veh.wheelbase_m + veh.understeer_s2pm * v0 ** 2) * kappa0)
-    delta_ff = np.clip(delta_ff, -veh.max_steer_rad, veh.max_steer_rad)
+    delta_ff = np.minimum(np.maximum(delta_ff, -veh.max_steer_rad), veh.max_steer_rad)
     return HorizonReference(xy=xy, yaw=yaw, v=v, delta_ff=delta_ff)
 
 
@@ -69,6 +70,7 @@ def stage_weights(config: MPCConfig) -> np.ndarray:
 def shift_inputs(U_prev: np.ndarray, t_prev: float, t_now: float, h: float) -> np.ndarray:
     """The previous plan of inputs (nu, N), made at t_prev, resampled at t_now + k h (held at its end)."""
     n = U_prev.shape[1]
-    t_old = t_prev + h * np.arange(n)
-    t_new = t_now + h * np.arange(n)
-    return np.stack([np.interp(t_new, t_old, U_prev[j]) for j in range(U_prev.shape[0])])
+    f = np.minimum(np.maximum((t_now - t_prev) / h + np.arange(n), 0.0), n - 1.0)
+    i = np.minimum(f.astype(np.int64), max(n - 2, 0))
+    w = f - i
+    return U_prev[:, i] * (1.0 - w) + U_prev[:, np.minimum(i + 1, n - 1)] * w

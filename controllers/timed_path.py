@@ -108,10 +108,10 @@ class TimedPath:
 
     def sample(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """xy (K, 2), yaw (K,), v (K,), kappa (K,) at absolute `times` (K,), held beyond both ends."""
-        f = (np.asarray(times, dtype=float) - self.t_start) / self.step
-        last = len(self.t) - 1
-        i = np.clip(np.floor(f), 0, last - 1).astype(np.int64)
-        w = np.clip(f - i, 0.0, 1.0)[:, None]
+        f = (np.asarray(times, dtype=float) - self.t_start) * (1.0 / self.step)
+        f = np.minimum(np.maximum(f, 0.0), len(self.t) - 1.0)
+        i = np.minimum(f.astype(np.int64), len(self.t) - 2)
+        w = (f - i)[:, None]
         vals = self._table[i] * (1.0 - w) + self._table[i + 1] * w      # (K, 5)
         return vals[:, 0:2], vals[:, 2], vals[:, 3], vals[:, 4]
 

@@ -121,8 +121,8 @@ class TrackerBase:
 
     def _clamp(self, a: Actuation) -> Actuation:
         veh = self.vehicle
-        steer = float(np.clip(a.steering, -veh.max_steer_rad, veh.max_steer_rad))
-        accel = float(np.clip(a.acceleration, -veh.max_decel_mps2, veh.max_accel_mps2))
+        steer = min(veh.max_steer_rad, max(-veh.max_steer_rad, float(a.steering)))
+        accel = min(veh.max_accel_mps2, max(-veh.max_decel_mps2, float(a.acceleration)))
         return Actuation(steer, accel)
 
 

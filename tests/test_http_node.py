@@ -433,18 +433,21 @@ MACHINE_FIGURES = {"wall_s", "ref_wall_s", "finished_at", "planner_ms_mean", "pl
                    "controller_ms_mean", "controller_ms_max", "render_ms_mean", "planner"}
 
 
-def _campaign_rows(tmp_path, planner_yaml: str, name: str) -> dict:
+def _campaign_rows(tmp_path, planner_yaml: str, name: str, workers: int = 0, runs: int = 2,
+                   keep_timing: bool = False) -> dict:
     from campaigns.executors import run_local
     from campaigns.jobs import plan_jobs
     from campaigns.runner import RunOptions
     from campaigns.schema import load_campaign
     from campaigns.store import ResultsStore, read_rows
     path = tmp_path / f"{name}.yaml"
-    path.write_text(HTTP_CAMPAIGN.format(planner=planner_yaml))
+    path.write_text(HTTP_CAMPAIGN.format(planner=planner_yaml).replace("runs_per_scenario: 2",
+                                                                       f"runs_per_scenario: {runs}"))
     campaign = load_campaign(path)
     with ResultsStore(tmp_path / name) as store:
-        run_local(plan_jobs(campaign), campaign, RunOptions(), store, workers=0)
-    return {(r["scenario_id"], r["run_index"]): {k: v for k, v in r.items() if k not in MACHINE_FIGURES}
+        run_local(plan_jobs(campaign), campaign, RunOptions(), store, workers=workers)
+    drop = set() if keep_timing else MACHINE_FIGURES
+    return {(r["scenario_id"], r["run_index"]): {k: v for k, v in r.items() if k not in drop}
             for r in read_rows(tmp_path / name)}
 
 
@@ -459,6 +462,21 @@ def test_campaign_through_a_node_matches_the_in_process_planner(tmp_path, served
     for key, row in local.items():
         assert row["status"] == "ok", row["error"]
         assert remote[key] == row, key
+
+
+def test_two_worker_processes_share_one_node_without_waiting_for_lapses(tmp_path):
+    # More workers than nodes: each run leases the node and frees it when it ends (the
+    # run's planner object is dropped), so no run waits for a lease to lapse (60 s here).
+    from campaigns.planners import build_planner
+    with NodeServer(build_planner({"name": "constant_velocity"}), lease_ttl_s=60) as server:
+        remote = _campaign_rows(tmp_path, f"{{name: http, urls: ['{server.url}']}}", "two", workers=2, runs=4,
+                                keep_timing=True)
+    local = _campaign_rows(tmp_path, "{name: constant_velocity}", "one", runs=4)
+    assert len(remote) == 4
+    for key, row in remote.items():
+        assert row["status"] == "ok", row["error"]
+        assert row["wall_s"] < 40.0, (key, row["wall_s"])
+        assert {k: v for k, v in row.items() if k not in MACHINE_FIGURES} == local[key]
 
 
 def test_campaign_with_an_unreachable_node_records_clear_run_errors(tmp_path):

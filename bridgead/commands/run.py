@@ -40,14 +40,17 @@ def _bad(msg: str) -> int:
 
 
 def _hooks_factory(args: argparse.Namespace):
+    """--rerun: campaigns.recording's factory (one .rrd per run under DIR/rerun/)."""
     if not args.rerun:
         return None
     try:
-        from campaigns.recording import RerunRecorder
+        from campaigns import recording
     except ImportError as exc:
-        raise SystemExit(_bad(f"--rerun needs campaigns.recording.RerunRecorder, which is missing "
-                              f"({exc})")) from None
-    return functools.partial(_rerun_hooks, RerunRecorder, os.path.join(os.path.abspath(args.out), "rerun"))
+        raise SystemExit(_bad(f"--rerun needs campaigns.recording, which is missing ({exc})")) from None
+    out = os.path.abspath(args.out)
+    if hasattr(recording, "RerunRecorderFactory"):
+        return recording.RerunRecorderFactory(out)
+    return functools.partial(_rerun_hooks, recording.RerunRecorder, os.path.join(out, "rerun"))
 
 
 def _rerun_hooks(recorder_cls, rerun_dir: str, job):
@@ -123,8 +126,10 @@ def main(args: argparse.Namespace) -> int:
     except SystemExit as exc:
         return int(exc.code)
     run_ray = None
+    ray_unavailable: type[Exception] = RuntimeError
     if args.ray is not None:
         try:
+            from campaigns.ray_executor import RayUnavailable as ray_unavailable
             from campaigns.ray_executor import run_ray
         except ImportError as exc:
             return _bad(f"--ray needs campaigns.ray_executor.run_ray, which is missing ({exc})")
@@ -149,10 +154,16 @@ def main(args: argparse.Namespace) -> int:
         progress = _Progress(len(jobs), len(jobs) - len(pending))
         try:
             if run_ray is not None:
-                run_ray(pending, campaign, options, store, None if args.ray == "auto" else args.ray)
+                run_ray(pending, campaign, options, store, None if args.ray == "auto" else args.ray,
+                        on_row=progress)
             else:
                 from campaigns.executors import run_local
                 run_local(pending, campaign, options, store, workers=workers, on_row=progress)
+        except ray_unavailable as exc:
+            if run_ray is None:
+                raise
+            progress.close()
+            return _bad(f"--ray: {exc}")
         finally:
             progress.close()
         print(f"[campaign] {len(pending)} runs in {time.perf_counter() - start:.1f} s", file=sys.stderr)

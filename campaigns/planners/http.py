@@ -9,10 +9,13 @@ to the first free node, trying the URLs in turn from a per-process offset; a nod
 leased by another worker answers 409 and the next URL is tried, waiting (up to
 `lease_wait_s`) while all are busy. The lease lives in the node (see
 `bridgead.serve`), so it works across processes and machines (local workers and Ray
-alike); it ends with `end_run()` / `close()` (`/release`) or lapses when the holder
-goes quiet. A worker that starts its next run while still holding the node tries that
-node first, but hands it over when the node reports another worker waiting for it, so
-no worker starves when there are more workers than nodes.
+alike). The lease belongs to the process (the runner builds a new planner for every
+run); it ends when the run's planner object is dropped at the end of the run (a
+finalizer posts `/release`), with `end_run()` / `close()`, at interpreter exit, or
+lapses when the holder goes quiet (a worker that died). A planner that starts a run
+while its process still holds a node tries that node first, but hands it over when the
+node reports another worker waiting for it, so no worker starves when there are more
+workers than nodes.
 
 Timeouts, unreachable nodes and bad answers raise `NodeError` with the URL and the
 cause: the runner records them as run errors; nothing waits forever.
@@ -20,7 +23,6 @@ cause: the runner records them as run errors; nothing waits forever.
 
 from __future__ import annotations
 
-import atexit
 import hashlib
 import json
 import os
@@ -28,6 +30,7 @@ import time
 import urllib.error
 import urllib.request
 import uuid
+import weakref
 from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
@@ -67,22 +70,37 @@ class HttpPlannerSpec(BaseModel):
 
 
 class _Lease:
-    """A lease holder: its token and the node it holds (None: none)."""
+    """A lease holder: its token, the node it holds (None: none) and which planner object
+    acquired it (`id`)."""
 
     def __init__(self, token: str | None = None) -> None:
         self.pid = os.getpid()
         self.token = token or uuid.uuid4().hex
         self.url: str | None = None
+        self.holder: int | None = None
 
 
 _PROCESS_LEASE: _Lease | None = None
-_LAST_SHARED: HttpPlanner | None = None
 
 
-@atexit.register
-def _release_at_exit() -> None:
-    if _LAST_SHARED is not None:
-        _LAST_SHARED.close()
+def _post_release(url: str, token: str, timeout_s: float) -> bool:
+    """POST /release; returns whether the node says another client is waiting (False on
+    any failure: the lease then lapses on its own)."""
+    request = urllib.request.Request(url + "/release", data=b"{}", method="POST", headers={
+        "Content-Type": "application/json", LEASE_HEADER: token})
+    try:
+        with urllib.request.urlopen(request, timeout=timeout_s) as response:
+            return bool(json.loads(response.read() or b"{}").get("waiting"))
+    except (OSError, ValueError, urllib.error.URLError):
+        return False
+
+
+def _release_if_holder(lease: _Lease, holder: int, timeout_s: float) -> None:
+    """Finalizer of a planner object: the runner builds one planner per run and drops it
+    when the run ends, so this frees the node right after the run, for other workers."""
+    if lease.url is not None and lease.holder == holder and lease.pid == os.getpid():
+        url, lease.url, lease.holder = lease.url, None, None
+        _post_release(url, lease.token, timeout_s)
 
 
 def _process_lease() -> _Lease:
@@ -113,11 +131,8 @@ class HttpPlanner:
         self.lease_wait_s = spec.lease_wait_s
         self.send_route = spec.send_route
         self._own = _Lease(token) if token is not None else None
-        global _LAST_SHARED
-        if self._own is not None:
-            atexit.register(self.close)
-        else:
-            _LAST_SHARED = self   # one planner releases the process's lease at exit
+        # Released when this object is dropped (the end of its run) or at interpreter exit.
+        weakref.finalize(self, _release_if_holder, self._lease, id(self), min(self.timeout_s, 5.0))
 
     @property
     def _lease(self) -> _Lease:
@@ -189,6 +204,7 @@ class HttpPlanner:
                     unreachable[url] = str(exc)
                     continue
                 if status == 200:
+                    self._lease.holder = id(self)
                     return url
                 if status != 409:
                     raise NodeError(f"model node {url} refused /reset with {status}: {body.get('error')}")
@@ -202,14 +218,11 @@ class HttpPlanner:
     def close(self) -> bool:
         """Release the leased node (also at interpreter exit); returns whether another
         client was waiting for it."""
-        url, self.url = self.url, None
+        lease = self._lease
+        url, lease.url, lease.holder = lease.url, None, None
         if url is None:
             return False
-        try:
-            status, body = self._post(url, "/release", {})
-        except NodeError:
-            return False   # the lease lapses on its own
-        return status == 200 and bool(body.get("waiting"))
+        return _post_release(url, lease.token, min(self.timeout_s, 5.0))
 
     def end_run(self) -> None:
         """After a run: frees the node for other workers while this one prepares its next run."""
