@@ -156,6 +156,8 @@ class BridgeADPlanner:
             plan_modes=np_(out["plan_modes"]).astype(np.float64),
             plan_scores=torch.sigmoid(out["plan_scores"][0]).cpu().numpy().astype(np.float64),
             chosen_mode=int(out["plan_mode_index"][0]),
+            # modes are grouped by command: mode = command * plan_modes + j (NeuroNCAP indices)
+            plan_mode_commands=np.repeat(np.arange(self.config.num_commands), self.config.plan_modes),
             map_polylines=[map_points[i] for i in np.flatnonzero(map_keep)],
             map_classes=[MAP_CLASSES[int(c)] for c in map_labels.cpu().numpy()[map_keep]],
             map_scores=map_scores.cpu().numpy()[map_keep].astype(np.float64),
