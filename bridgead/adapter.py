@@ -51,7 +51,9 @@ class BridgeADPlanner:
         cfg = get_config(config) if isinstance(config, str) else config
         if cfg is not None and ablation is not None:
             cfg = apply_ablation(cfg, ablation)
-        if checkpoint is None and (cfg is None or cfg.name == "cpu") and DEFAULT_CHECKPOINT.is_file():
+        # The shipped checkpoint is the default of the named `cpu` config only: a config object
+        # built by hand (other sizes, tests) has nothing shipped to load.
+        if checkpoint is None and config in (None, "cpu") and DEFAULT_CHECKPOINT.is_file():
             checkpoint = DEFAULT_CHECKPOINT
         if checkpoint is not None:
             # A named base config accepts a checkpoint trained with ablation switches off (the

@@ -9,9 +9,11 @@ Figures (medians over repeated runs; `quick` repeats less):
   shipped checkpoint when there is one, else untrained weights, which cost the same);
 - closed_loop_wall_per_sim_s: the bridgead figure where the model is available, else the
   expert_render one (closed_loop_planner says which);
-- ncap_*: throughput of campaigns/ncap.yaml with the expert, estimated from a subset (one
-  run of every k-th scenario, each run with its no_action reference) driven through the
-  real executor with 1 and 2 worker processes: total = wall per run x runs of the file.
+- ncap_*: throughput of campaigns/ncap.yaml with the expert, estimated from a subset (run
+  0 of every 2nd scenario, every 6th with quick; each run with its no_action reference)
+  driven through the real executor with 1 and 2 worker processes: steady-state wall per
+  run (the first row of each worker, which carries its start-up, is left out) x the
+  file's runs.
 """
 
 from __future__ import annotations
@@ -55,17 +57,20 @@ def _bridgead_planner():
 
 
 def _throughput(campaign, workers: int, every: int) -> tuple[float, int]:
+    """Steady-state wall seconds per run: the rows after the first `workers` ones (which
+    carry the workers' start-up, spawn and imports) over the time they took."""
     from campaigns.executors import run_local
     from campaigns.store import ResultsStore
     jobs = [j for j in plan_jobs(campaign) if j.run_index == 0][::every]
+    stamps: list[float] = []
     with tempfile.TemporaryDirectory() as tmp, ResultsStore(tmp) as store:
-        start = time.perf_counter()
-        run_local(jobs, campaign, RunOptions(keep_trajectory=False), store, workers=workers)
-        wall = time.perf_counter() - start
+        run_local(jobs, campaign, RunOptions(keep_trajectory=False), store, workers=workers,
+                  on_row=lambda row: stamps.append(time.perf_counter()))
         errors = sum(1 for r in store.rows() if r["status"] != "ok")
     if errors:
         raise RuntimeError(f"{errors} of {len(jobs)} benchmark runs failed")
-    return wall / len(jobs), len(jobs)
+    k = min(workers, len(stamps) - 1)
+    return (stamps[-1] - stamps[k - 1]) / (len(stamps) - k), len(jobs)
 
 
 def section(quick: bool) -> dict:
@@ -86,7 +91,7 @@ def section(quick: bool) -> dict:
         out["closed_loop_wall_per_sim_s"] = out["closed_loop_wall_per_sim_s_expert_render"]
         out["closed_loop_planner"] = "expert with six-camera rendering (bridgead adapter missing)"
     total = len(plan_jobs(ncap))
-    every = 6 if quick else 3
+    every = 6 if quick else 2
     for workers in (1, 2):
         per_run, n = _throughput(ncap, workers, every)
         out[f"ncap_wall_s_per_run_{workers}_workers"] = per_run

@@ -36,7 +36,6 @@ from campaigns.schema import THREAT_TYPES, Campaign, ScenarioSpec
 from controllers.interface import Actuation, Reference
 
 TRAJECTORY_HZ = 10.0   # stored trajectories (plots)
-EGO_LENGTH, EGO_WIDTH, EGO_REAR_OVERHANG = 4.5, 1.85, 0.85   # m, for the footprint metrics
 
 
 class RunTimeout(RuntimeError):
@@ -248,13 +247,11 @@ def simulate(campaign: Campaign, scenario: ScenarioSpec, draw: Draw, planner, de
 
 
 def _target_gap(world, state, target_id: int, best: float | None) -> float | None:
+    """The smaller of `best` and the gap, m, between the ego's and the target's footprints."""
     for a in world.actor_states():
         if a.actor_id == target_id:
-            # Ego footprint centre lies ahead of the rear axle.
-            off = EGO_LENGTH / 2 - EGO_REAR_OVERHANG
-            ego = rectangle(state.x + off * math.cos(state.yaw), state.y + off * math.sin(state.yaw),
-                            state.yaw, EGO_LENGTH, EGO_WIDTH)
-            gap = rectangle_distance(ego, rectangle(a.x, a.y, a.yaw, a.length, a.width))
+            gap = rectangle_distance(np.asarray(world.ego_footprint(), dtype=float),
+                                     rectangle(a.x, a.y, a.yaw, a.length, a.width))
             return gap if best is None else min(best, gap)
     return best
 
@@ -370,7 +367,14 @@ def execute_run(campaign: Campaign, job: RunJob, options: RunOptions | None = No
         else:
             planner = build_planner(campaign.planner.model_dump())
             safety = _build_safety(campaign.safety.model_dump())
-            res = simulate(campaign, scenario, draw, planner, deadline, hooks=hooks, safety=safety, job=job)
+            try:
+                res = simulate(campaign, scenario, draw, planner, deadline, hooks=hooks, safety=safety, job=job)
+            finally:
+                # Optional planner hook: give back per-run resources (an http node's lease) now,
+                # not whenever the garbage collector drops the planner.
+                end_run = getattr(planner, "end_run", None)
+                if callable(end_run):
+                    end_run()
 
         end = res.sim_time
         dist = _distance_driven(res, end)

@@ -9,14 +9,12 @@ of the process (all its threads), which leaves out time spent preempted on a bus
 machine. Both are taken over every control step of closed-loop runs
 of the same maneuvers, so they see the same states and references.
 
-The plant is the physical MuJoCo car. `controllers` does not import `worlds`; the bench
-resolves the plant by name at run time (PLANT_FACTORY), or takes a factory argument.
+The plant is the physical MuJoCo car, handed in by the caller (`bridgead bench`, the top
+of the stack): `controllers` does not import `worlds`.
 """
 
 from __future__ import annotations
 
-import importlib
-import os
 from collections.abc import Callable
 
 import numpy as np
@@ -26,18 +24,11 @@ from controllers.harness import run_tracking
 from controllers.interface import Plant
 from controllers.maneuvers import build_maneuver, maneuver_origin
 
-PLANT_FACTORY = "worlds.plant:MujocoCarPlant"
 TIMING_SET = (("double_lane_change", 15.0), ("curve", 15.0), ("slalom", 10.0), ("hard_stop", 15.0))
 
 
-def _default_plant() -> Plant:
-    os.environ.setdefault("MUJOCO_GL", "egl")
-    module, name = PLANT_FACTORY.split(":")
-    return getattr(importlib.import_module(module), name)("straight")
-
-
-def section(quick: bool = False, plant_factory: Callable[[], Plant] | None = None) -> dict:
-    plant = (plant_factory or _default_plant)()
+def section(plant_factory: Callable[[], Plant], quick: bool = False) -> dict:
+    plant = plant_factory()
     # time the compiled linearisation (a cold build compiles it in the background first)
     compiled = build_tracker("mpc").wait_compiled(timeout=600)
     timing_set = TIMING_SET[:2] if quick else TIMING_SET
@@ -74,5 +65,5 @@ def section(quick: bool = False, plant_factory: Callable[[], Plant] | None = Non
     figures["mpc_vs_nmpc_lateral_rms_ratio"] = (figures["mpc_dlc15_lateral_rms_m"]
                                                 / figures["nmpc_dlc15_lateral_rms_m"])
     figures["mpc_linearisation_compiled"] = bool(compiled)
-    figures["plant"] = PLANT_FACTORY if plant_factory is None else "custom"
+    figures["plant"] = type(plant).__name__
     return figures

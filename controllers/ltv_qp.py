@@ -134,6 +134,13 @@ class LTVQP:
         self.Ax[pat.index(self._a_rate_minus)] = -1.0
         self._idx_A = pat.index(self._a_A)
         self._idx_B = pat.index(self._a_B)
+        # A_all[i, k nx + j] -> Ax position of -A_k[i, j]; same for B: one gather per step
+        kk3, ii3, jj3 = np.meshgrid(np.arange(N), np.arange(nx), np.arange(nx), indexing="ij")
+        self._src_A = (ii3 * (nx * N) + kk3 * nx + jj3).ravel()
+        self._dst_A = self._idx_A.ravel()
+        kk3, ii3, jj3 = np.meshgrid(np.arange(N), np.arange(nx), np.arange(nu), indexing="ij")
+        self._src_B = (ii3 * (nu * N) + kk3 * nu + jj3).ravel()
+        self._dst_B = self._idx_B.ravel()
         self._idx_obs = pat.index(self._a_obs) if self.n_obs else None
 
     def _build_P(self) -> None:
@@ -222,10 +229,10 @@ class LTVQP:
                ref: HorizonReference, u_prev: np.ndarray) -> None:
         """Write this step's data. A_all (nx, nx N), B_all (nx, nu N), C_all (nx, N) as
         returned by the model's rollout function; u_prev (nu,) the last applied input."""
-        nx, nu, N = self.nx, self.nu, self.N
+        nx, nu = self.nx, self.nu
         # dynamics values
-        self.Ax[self._idx_A] = -A_all.reshape(nx, N, nx).transpose(1, 0, 2)
-        self.Ax[self._idx_B] = -B_all.reshape(nx, N, nu).transpose(1, 0, 2)
+        self.Ax[self._dst_A] = -np.ravel(A_all)[self._src_A]
+        self.Ax[self._dst_B] = -np.ravel(B_all)[self._src_B]
         self.l[:nx] = z0
         self.u[:nx] = z0
         cz = C_all.T.ravel()

@@ -49,6 +49,7 @@ class LTVMPC(TrackerBase):
         self._U: np.ndarray | None = None       # last good input plan (nu, N)
         self._t_plan = 0.0                       # when it was made
         self._y: np.ndarray | None = None
+        self._zero_y = np.zeros(self.qp.m)
         self._a_est: float | None = None
 
     def wait_compiled(self, timeout: float | None = None) -> bool:
@@ -87,7 +88,7 @@ class LTVMPC(TrackerBase):
             self.qp.update(z0, A_all, B_all, C_all, ref, u_prev)
             if it == 0:
                 # warm start: the shifted previous plan rolled out from the current state
-                self.qp.warm_start(self.qp.pack(Z, U), self._y)
+                self.qp.warm_start(self.qp.pack(Z, U), self._y if self._y is not None else self._zero_y)
             t2 = time.perf_counter()
             res = self.qp.solve()
             t3 = time.perf_counter()

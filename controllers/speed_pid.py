@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from controllers.config import SpeedPIDConfig
 from controllers.timed_path import TimedPath
 
@@ -38,5 +40,4 @@ class SpeedPID:
 
 
 def _arclength_at_time(path: TimedPath, t: float) -> float:
-    import numpy as np
     return float(np.interp(t, path.t, path.s))

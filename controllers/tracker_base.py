@@ -40,6 +40,7 @@ class TrackerBase:
         self._info = TrackerStepInfo()
         self._path: TimedPath | None = None
         self._path_key: bytes | None = None
+        self._path_ref: Reference | None = None
         self._last = Actuation(0.0, 0.0)
         self._fallback_steps = 0
 
@@ -51,6 +52,7 @@ class TrackerBase:
     def reset(self, state: VehicleState) -> None:
         self._path = None
         self._path_key = None
+        self._path_ref = None
         self._last = Actuation(float(state.steering), 0.0)
         self._fallback_steps = 0
         self._info = TrackerStepInfo()
@@ -59,7 +61,7 @@ class TrackerBase:
     def step(self, state: VehicleState, reference: Reference,
              obstacles: list[PredictedObstacle] | None = None) -> Actuation:
         start = time.perf_counter()
-        if not state.is_finite():
+        if not _finite_state(state):
             return self._fallback(state, "fallback: non-finite vehicle state", start)
         try:
             path = self._path_for(reference, state)
@@ -97,11 +99,14 @@ class TrackerBase:
     # -- helpers ----------------------------------------------------------------------
     def _path_for(self, reference: Reference, state: VehicleState) -> TimedPath:
         # a new plan arrives every 0.5 s; the dense path is rebuilt only then
+        if self._path is not None and reference is self._path_ref:
+            return self._path            # the loop hands the same plan object until the next one
         key = _content_key(reference)
         if self._path is None or key != self._path_key:
             self._path = None
             path = TimedPath(reference, fallback_yaw=state.yaw)
             self._path, self._path_key = path, key
+        self._path_ref = reference
         return self._path
 
     def _fallback(self, state: VehicleState, status: str, start: float,
@@ -134,3 +139,9 @@ def _content_key(reference: Reference) -> bytes:
         parts.append(np.ascontiguousarray(reference.v, dtype=float).tobytes())
     parts.append(str(reference.max_jump_m).encode())
     return b"".join(parts)
+
+
+def _finite_state(state: VehicleState) -> bool:
+    """VehicleState.is_finite() in one sum (NaN and infinities propagate through it)."""
+    return math.isfinite(state.x + state.y + state.yaw + state.vx + state.vy + state.yaw_rate
+                         + state.ax + state.steering + state.t)

@@ -25,15 +25,20 @@ BOUNDS = {
     ("mpc", "curve", 15.0): (0.04, 0.08, 0.05),
     ("mpc", "hard_stop", 15.0): (0.02, 0.05, 0.4),
     ("nmpc", "double_lane_change", 15.0): (0.05, 0.15, 0.1),
+    ("nmpc", "slalom", 10.0): (0.05, 0.15, 0.1),
+    ("nmpc", "stop_and_go", 8.0): (0.02, 0.05, 0.15),
+    ("nmpc", "curve", 15.0): (0.04, 0.08, 0.05),
     ("nmpc", "hard_stop", 15.0): (0.02, 0.05, 0.4),
     ("pure_pursuit", "double_lane_change", 15.0): (0.05, 0.15, 0.1),
     ("pure_pursuit", "slalom", 10.0): (0.06, 0.15, 0.1),
+    ("pure_pursuit", "stop_and_go", 8.0): (0.02, 0.05, 0.2),
     ("pure_pursuit", "curve", 15.0): (0.04, 0.08, 0.05),
     ("pure_pursuit", "hard_stop", 15.0): (0.02, 0.05, 0.8),
     ("stanley", "double_lane_change", 15.0): (0.25, 0.6, 0.1),
     ("stanley", "slalom", 10.0): (0.4, 1.5, 0.15),
-    ("stanley", "curve", 15.0): (0.12, 0.25, 0.06),
     ("stanley", "stop_and_go", 8.0): (0.02, 0.05, 0.2),
+    ("stanley", "curve", 15.0): (0.12, 0.25, 0.06),
+    ("stanley", "hard_stop", 15.0): (0.02, 0.05, 0.8),
 }
 
 
@@ -205,3 +210,23 @@ def test_identification_recovers_a_known_plant():
 def test_shipped_vehicle_parameters_were_identified_on_the_car():
     veh = load_config("mpc").vehicle
     assert "identify" in veh.provenance["command"] and "mujoco" in veh.provenance["source"]
+
+
+def test_full_trajectory_feed_tracks_as_well():
+    tracker = build_tracker("mpc")
+    traj = build_maneuver("double_lane_change", 15.0)
+    metrics, _ = run_tracking(BicyclePlant(tracker.vehicle), tracker, traj, feed="full")
+    assert metrics["fallback_steps"] == 0 and metrics["lateral_rms_m"] < 0.05
+    with pytest.raises(ValueError, match="feed"):
+        run_tracking(BicyclePlant(), tracker, traj, feed="sometimes")
+
+
+def test_bench_section_reports_the_contract_keys():
+    from controllers.bench import section
+
+    figures = section(quick=True, plant_factory=lambda: BicyclePlant(load_config("mpc").vehicle))
+    for key in ("mpc_step_ms_p50", "mpc_step_ms_p99", "nmpc_step_ms_p50", "mpc_speedup_vs_nmpc",
+                "mpc_dlc15_lateral_rms_m", "nmpc_dlc15_lateral_rms_m", "pure_pursuit_dlc15_lateral_rms_m",
+                "stanley_dlc15_lateral_rms_m"):
+        assert math.isfinite(figures[key]) and figures[key] > 0, key
+    assert figures["plant"] == "BicyclePlant"

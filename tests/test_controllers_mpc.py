@@ -231,3 +231,26 @@ def test_500_steps_with_injected_failures_never_raise():
     assert statuses.count("ok") > 400
     path = TimedPath(ref, fallback_yaw=state.yaw)
     assert abs(path.project(np.array([state.x, state.y]))[1]) < 0.5   # still on the path at the end
+
+
+def test_nan_obstacles_fall_back_instead_of_raising():
+    tracker = build_tracker("mpc", config=mpc_config(n_obstacle_rows=1))
+    state = VehicleState(0.0, 0.0, 0.0, 10.0)
+    tracker.reset(state)
+    bad = PredictedObstacle(t=np.array([0.0, 5.0]), xy=np.array([[np.nan, 0.0], [20.0, 0.0]]),
+                            yaw=np.zeros(2), length=4.5, width=1.8)
+    act = tracker.step(state, straight_reference(0.0), obstacles=[bad])
+    status = tracker.last_info.status
+    assert status.startswith("fallback: controller error") and "NaN" in status
+    assert math.isfinite(act.steering) and act.acceleration < 0
+
+
+def test_dynamic_bicycle_mpc_tracks_on_the_test_plant():
+    data = mpc_config().model_dump(mode="json")
+    data.update(model="dynamic", horizon_steps=8, integrator_substeps=4, codegen=False)
+    data["vehicle"].update(cornering_front_npr=80000.0, cornering_rear_npr=90000.0)
+    tracker = build_tracker("mpc", config=parse_config("mpc", data))
+    assert tracker.model.nx == 8
+    traj = build_maneuver("double_lane_change", 12.0)
+    metrics, _ = run_tracking(BicyclePlant(tracker.vehicle), tracker, traj, duration_s=5.0)
+    assert metrics["fallback_steps"] == 0 and metrics["lateral_rms_m"] < 0.2

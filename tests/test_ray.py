@@ -165,3 +165,18 @@ def test_every_try_dying_is_an_error_row(cluster, tmp_path):
                 max_retries=1)
     (row,) = read_rows(tmp_path / "out")
     assert row["status"] == "error" and "WorkerDied" in row["error"] and "2 times" in row["error"]
+
+
+def test_cli_refuses_an_unreachable_cluster_before_writing_anything(tmp_path):
+    import subprocess
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    out = tmp_path / "out"
+    root = Path(__file__).resolve().parents[1]
+    proc = subprocess.run([sys.executable, "-m", "bridgead.cli", "run", str(root / "campaigns" / "smoke.yaml"),
+                           "--out", str(out), "--ray", f"127.0.0.1:{port}"],
+                          capture_output=True, text=True, cwd=root, timeout=120)
+    assert proc.returncode == 2, proc.stderr[-2000:]
+    assert "unreachable" in proc.stderr
+    assert not out.exists()

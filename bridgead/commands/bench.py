@@ -1,25 +1,54 @@
 """`bridgead bench [--json] [--only SECTION] [--quick]`: performance figures of every part.
 
-Each part owns a section: a function `section(quick: bool) -> dict` in its package's
-`bench` module. Figures are medians of many runs; ratios are measured side by side in
-the same invocation.
+Each part owns a section: a function `section(quick=...) -> dict` in its package's
+`bench` module (the controllers' one is handed the physical car from here). Figures are
+medians of many runs; ratios are measured side by side in the same invocation.
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib
 import json
 import platform
 import sys
 import time
 import traceback
+from collections.abc import Callable
 
-SECTIONS: dict[str, str] = {
-    "worlds": "worlds.bench",
-    "controllers": "controllers.bench",
-    "model": "bridgead.model_bench",
-    "campaigns": "campaigns.bench",
+
+def _worlds(quick: bool) -> dict:
+    from worlds.bench import section
+    return section(quick=quick)
+
+
+def _controllers(quick: bool) -> dict:
+    # controllers never import worlds: the physical car is handed in here, at the top of the stack
+    from controllers.bench import section
+    from worlds.plant import MujocoCarPlant
+    return section(lambda: MujocoCarPlant("straight"), quick=quick)
+
+
+def _model(quick: bool) -> dict:
+    from bridgead.model_bench import section
+    return section(quick=quick)
+
+
+def _campaigns(quick: bool) -> dict:
+    from campaigns.bench import section
+    return section(quick=quick)
+
+
+def _recording(quick: bool) -> dict:
+    from campaigns.recording import bench_section
+    return bench_section(quick=quick)
+
+
+SECTIONS: dict[str, Callable[[bool], dict]] = {
+    "worlds": _worlds,
+    "controllers": _controllers,
+    "model": _model,
+    "campaigns": _campaigns,
+    "recording": _recording,
 }
 
 
@@ -41,7 +70,7 @@ def main(args: argparse.Namespace) -> int:
         print(f"[bench] {name} ...", file=sys.stderr, flush=True)
         start = time.perf_counter()
         try:
-            figures = importlib.import_module(SECTIONS[name]).section(quick=args.quick)
+            figures = SECTIONS[name](args.quick)
         except Exception as exc:  # one part failing must not hide the others' figures
             failed = True
             traceback.print_exc(file=sys.stderr)

@@ -63,8 +63,9 @@ class _Progress:
 
     def __init__(self, total: int, already: int):
         from tqdm import tqdm
+        # Redrawn often on a terminal, every 10 s into a log file.
         self.bar = tqdm(total=total, initial=already, file=sys.stderr, unit="run", dynamic_ncols=True,
-                        desc="campaign", smoothing=0.1)
+                        desc="campaign", smoothing=0.1, mininterval=0.5 if sys.stderr.isatty() else 10.0)
         self.nns: list[float] = []
         self.errors = 0
 
@@ -96,6 +97,11 @@ def main(args: argparse.Namespace) -> int:
         return _bad(str(exc))
     except ValueError as exc:
         return _bad(f"--planner: {exc}")
+    if campaign.planner.name == "bridgead":
+        from campaigns.planners.bridgead_planner import unavailable_reason
+        why = unavailable_reason(campaign.planner.model_dump())
+        if why:
+            return _bad(f"planner bridgead: {why}")
     if args.workers is not None and args.workers < 0:
         return _bad(f"--workers must be >= 0 (got {args.workers})")
     if args.torch_threads < 1:
@@ -133,6 +139,12 @@ def main(args: argparse.Namespace) -> int:
             from campaigns.ray_executor import run_ray
         except ImportError as exc:
             return _bad(f"--ray needs campaigns.ray_executor.run_ray, which is missing ({exc})")
+        from campaigns.ray_executor import check_address
+        try:
+            # An unreachable cluster is bad input: found before DIR gets a results.sqlite.
+            check_address(args.ray)
+        except ray_unavailable as exc:
+            return _bad(f"--ray: {exc}")
 
     store = ResultsStore(out)
     try:

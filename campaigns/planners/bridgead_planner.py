@@ -21,3 +21,19 @@ def build_bridgead_planner(spec: dict[str, Any]) -> Planner:
     if spec.get("device"):
         kwargs["device"] = spec["device"]
     return BridgeADPlanner(**kwargs)
+
+
+def unavailable_reason(spec: dict[str, Any]) -> str | None:
+    """Why a `bridgead` planner cannot be built here (checked before a campaign starts), or None."""
+    from pathlib import Path
+    try:
+        from bridgead.adapter import DEFAULT_CHECKPOINT
+    except ImportError as exc:
+        return f"bridgead.adapter is missing ({exc})"
+    ckpt = spec.get("checkpoint")
+    if ckpt is not None:
+        return None if Path(ckpt).is_file() else f"checkpoint {ckpt} does not exist"
+    if (spec.get("config") in (None, "cpu")) and DEFAULT_CHECKPOINT.is_file():
+        return None
+    return (f"no checkpoint given and no shipped default at {DEFAULT_CHECKPOINT}; set planner.checkpoint "
+            "in the campaign file, or use --planner expert")
