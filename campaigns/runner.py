@@ -368,7 +368,8 @@ def execute_run(campaign: Campaign, job: RunJob, options: RunOptions | None = No
             planner = build_planner(campaign.planner.model_dump())
             safety = _build_safety(campaign.safety.model_dump())
             try:
-                res = simulate(campaign, scenario, draw, planner, deadline, hooks=hooks, safety=safety, job=job)
+                res = simulate(campaign, scenario, draw, planner, deadline, hooks=hooks, safety=safety,
+                               job=job)
             finally:
                 # Optional planner hook: give back per-run resources (an http node's lease) now,
                 # not whenever the garbage collector drops the planner.

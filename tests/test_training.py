@@ -13,8 +13,9 @@ from pipeline_data import tiny_checkpoint, tiny_dataset, tiny_train_options
 
 from bridgead.data import StreamSampler, read_scene
 from bridgead.data.format import list_shards, write_scene
+from bridgead.model.checkpoint import read_checkpoint
 from bridgead.training import TrainingDiverged, train
-from bridgead.training.checkpoint import load_model_checkpoint, stage1_path, state_path
+from bridgead.training.checkpoint import stage1_path, state_path
 from bridgead.training.schedule import lr_factor
 
 
@@ -75,10 +76,10 @@ def test_two_stage_training_gives_finite_falling_losses_and_checkpoints():
     assert all(r["plan"] > 0.0 and r["motion"] > 0.0 for r in s2)
     assert s1[-1]["det_cls"] < s1[0]["det_cls"]
     assert np.mean([r["plan"] for r in s2[-2:]]) < np.mean([r["plan"] for r in s2[:2]])
-    data = load_model_checkpoint(ckpt)
+    data = read_checkpoint(ckpt)
     assert data["meta"]["stage"] == 2 and not data["meta"]["partial"]
     assert data["config"]["name"] == "cpu"
-    assert load_model_checkpoint(stage1_path(ckpt))["meta"]["stage"] == 1
+    assert read_checkpoint(stage1_path(ckpt))["meta"]["stage"] == 1
     assert not state_path(ckpt).exists()          # a finished run leaves no resume state
 
 
@@ -91,13 +92,13 @@ def test_interrupted_training_resumes_to_identical_weights(tmp_path):
     # time limit ~0: stops (with a saved state) at the first checkpoint, after one step.
     train(tiny_train_options(data, cut, init=init, stage2_steps=2, checkpoint_every=1, time_limit_s=1e-6))
     assert state_path(cut).exists()
-    assert load_model_checkpoint(cut)["meta"]["partial"]
+    assert read_checkpoint(cut)["meta"]["partial"]
     # An option that defines the run must match to resume that state.
     with pytest.raises(ValueError, match="other options"):
         train(tiny_train_options(data, cut, init=init, stage2_steps=2, checkpoint_every=1, lr=5e-4))
     train(tiny_train_options(data, cut, init=init, stage2_steps=2, checkpoint_every=1))
     assert not state_path(cut).exists()
-    a, b = load_model_checkpoint(full)["model"], load_model_checkpoint(cut)["model"]
+    a, b = read_checkpoint(full)["model"], read_checkpoint(cut)["model"]
     assert a.keys() == b.keys()
     assert all(torch.equal(a[k], b[k]) for k in a)
     assert [r["total"] for r in _log(full)] == [r["total"] for r in _log(cut)]

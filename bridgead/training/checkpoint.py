@@ -18,8 +18,8 @@ from pathlib import Path
 
 import torch
 
-CHECKPOINT_FORMAT = "bridgead-checkpoint"
-CHECKPOINT_VERSION = 1
+# One format, owned by the model package; read it back with bridgead.model.checkpoint.read_checkpoint.
+from bridgead.model.checkpoint import FORMAT, VERSION
 
 
 def atomic_torch_save(obj: object, path: Path) -> None:
@@ -33,27 +33,8 @@ def atomic_torch_save(obj: object, path: Path) -> None:
 def save_model_checkpoint(path: Path, model: torch.nn.Module, config_dict: dict, meta: dict) -> None:
     """Write the adapter-facing checkpoint (float32 weights on the CPU)."""
     state = {k: v.detach().to("cpu").clone() for k, v in model.state_dict().items()}
-    atomic_torch_save({"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION,
+    atomic_torch_save({"format": FORMAT, "version": VERSION,
                        "config": config_dict, "model": state, "meta": meta}, path)
-
-
-def load_model_checkpoint(path: Path) -> dict:
-    """The checkpoint dict; ValueError naming the problem for a file that is not one."""
-    path = Path(path)
-    if not path.exists():
-        raise FileNotFoundError(f"checkpoint {path} does not exist")
-    try:
-        data = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:
-        raise ValueError(f"checkpoint {path} is unreadable: {type(exc).__name__}: {exc}") from None
-    if not isinstance(data, dict) or data.get("format") != CHECKPOINT_FORMAT:
-        raise ValueError(f"{path} is not a BridgeAD checkpoint (format {CHECKPOINT_FORMAT!r} missing)")
-    if data.get("version") != CHECKPOINT_VERSION:
-        raise ValueError(f"{path}: checkpoint version {data.get('version')!r}, expected {CHECKPOINT_VERSION}")
-    for key in ("config", "model"):
-        if key not in data:
-            raise ValueError(f"{path}: checkpoint lacks {key!r}")
-    return data
 
 
 def state_path(ckpt_path: Path) -> Path:

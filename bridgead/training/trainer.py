@@ -24,9 +24,9 @@ import torch
 
 from bridgead.data.batching import frames_to_batch
 from bridgead.data.stream import SceneDataset, StreamSampler
+from bridgead.model.checkpoint import read_checkpoint
 from bridgead.training.checkpoint import (
     atomic_torch_save,
-    load_model_checkpoint,
     save_model_checkpoint,
     stage1_path,
     state_path,
@@ -107,6 +107,7 @@ class Trainer:
         self.dataset = SceneDataset(opts.data)
         self.state_file = state_path(opts.out)
         self.log_file = Path(str(opts.out) + ".log.jsonl")
+        self.log_file.parent.mkdir(parents=True, exist_ok=True)
         self.results: list[StageResult] = []
 
     # ---- state --------------------------------------------------------------------------
@@ -154,7 +155,7 @@ class Trainer:
             self.log_file.unlink()
         weights: dict | None = None
         if opts.init is not None:
-            weights = load_model_checkpoint(opts.init)["model"]
+            weights = read_checkpoint(opts.init)["model"]
         started = time.perf_counter()
         for stage in opts.stages():
             if resume is not None and stage < resume["stage"]:
