@@ -38,6 +38,8 @@ class PlannerSpec(_Strict):
     device: str | None = None              # bridgead: "cpu" | "cuda"
     urls: list[str] | None = None          # http: model node URLs
     timeout_s: float | None = Field(default=None, gt=0)   # http: per-request timeout
+    lease_wait_s: float | None = Field(default=None, ge=0)  # http: wait while every node is busy
+    send_route: bool | None = None         # http: send the route ahead with each request
 
     @field_validator("name")
     @classmethod
@@ -155,9 +157,11 @@ class Campaign(_Strict):
         return scenario.duration_s if scenario.duration_s is not None else self.duration_s
 
     def with_overrides(self, planner: str | None = None, controller: str | None = None,
-                       runs: int | None = None) -> Campaign:
-        """A copy with the CLI's --planner / --controller / --runs applied."""
+                       runs: int | None = None, safety: str | None = None) -> Campaign:
+        """A copy with the CLI's --planner / --controller / --runs / --safety applied."""
         update: dict[str, Any] = {}
+        if safety is not None and safety != self.safety.name:
+            update["safety"] = SafetySpec(name=safety)
         if planner is not None and planner != self.planner.name:
             update["planner"] = PlannerSpec(name=planner)
         if controller is not None and controller != self.controller.name:

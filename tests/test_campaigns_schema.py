@@ -97,3 +97,31 @@ def test_cli_rejects_invalid_file_with_exit_2_and_writes_nothing(tmp_path):
     assert proc.returncode == 2, proc.stderr
     assert "unknown world 'moon'" in proc.stderr and "bad.yaml:9:" in proc.stderr
     assert not out.exists()
+
+
+def test_http_planner_block_takes_the_node_options():
+    c = parse_campaign(GOOD.replace("{name: expert}", "{name: http, urls: ['http://127.0.0.1:9'], "
+                                    "lease_wait_s: 5, send_route: false}"), "c.yaml")
+    assert c.planner.lease_wait_s == 5 and c.planner.send_route is False
+    assert "lease_wait_s" in _error(GOOD.replace("{name: expert}", "{name: http, urls: ['http://h:1'], "
+                                                 "lease_wait_s: -1}"))
+
+
+@pytest.mark.parametrize("option,value,message", [
+    ("--safety", "bogus", "--safety"),
+    ("--planner", "magic", "unknown planner 'magic'"),
+])
+def test_cli_rejects_bad_overrides_with_exit_2_and_writes_nothing(tmp_path, option, value, message):
+    good = tmp_path / "good.yaml"
+    good.write_text(GOOD)
+    out = tmp_path / "out"
+    proc = subprocess.run([sys.executable, "-m", "bridgead.cli", "run", str(good), "--out", str(out),
+                           option, value], capture_output=True, text=True, cwd=ROOT)
+    assert proc.returncode == 2, proc.stderr
+    assert message in proc.stderr
+    assert not out.exists()
+
+
+def test_safety_override_replaces_the_files_layer():
+    c = parse_campaign(GOOD, "c.yaml").with_overrides(safety="rescore")
+    assert c.safety.name == "rescore" and c.planner.name == "expert"

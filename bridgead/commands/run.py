@@ -22,6 +22,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         "constant_velocity, bridgead, http)")
     parser.add_argument("--controller", help="override the file's tracker (mpc, nmpc, pure_pursuit, stanley)")
     parser.add_argument("--runs", type=int, help="runs per scenario (overrides runs_per_scenario)")
+    parser.add_argument("--safety", help="override the file's safety layer (none, rescore, tracker, "
+                        "rescore_tracker)")
     parser.add_argument("--workers", type=int, default=None,
                         help="local worker processes (default: CPU count, at most the number of runs; "
                              "0 runs in this process)")
@@ -89,7 +91,8 @@ def main(args: argparse.Namespace) -> int:
 
     from campaigns.schema import CampaignError, load_campaign
     try:
-        campaign = load_campaign(args.campaign).with_overrides(args.planner, args.controller, args.runs)
+        campaign = load_campaign(args.campaign).with_overrides(args.planner, args.controller, args.runs,
+                                                               args.safety)
         if args.planner is not None:
             from campaigns.schema import PlannerSpec
             PlannerSpec(name=args.planner)   # validates the name
@@ -97,6 +100,12 @@ def main(args: argparse.Namespace) -> int:
         return _bad(str(exc))
     except ValueError as exc:
         return _bad(f"--planner: {exc}")
+    if args.safety is not None and args.safety != "none":
+        from campaigns.safety import build_safety
+        try:
+            build_safety(campaign.safety.model_dump())
+        except (ValueError, KeyError, TypeError) as exc:
+            return _bad(f"--safety: {exc}")
     if campaign.planner.name == "bridgead":
         from campaigns.planners.bridgead_planner import unavailable_reason
         why = unavailable_reason(campaign.planner.model_dump())
