@@ -206,8 +206,8 @@ def test_shipped_checkpoint_drives_on_at_about_the_ego_speed_on_an_empty_road():
     assert abs(last[-1, 1]) < 1.5                              # stays in its lane
 
 
-@pytest.mark.xfail(strict=True, reason="the shipped checkpoint (about 30 min of CPU training on 751 key "
-                   "frames, detection mAP ~0) does not yet react to a stopped car: see "
+@pytest.mark.xfail(strict=True, reason="the shipped checkpoint (55 min of CPU training on 9,955 key "
+                   "frames, detection mAP 0.055) does not yet react to a stopped car: see "
                    "bridgead/checkpoints/MODEL_CARD.md; remove this marker when a retrained one does")
 def test_shipped_checkpoint_slows_or_swerves_for_a_stopped_car_ahead():
     from worlds import ActorSpec
