@@ -41,7 +41,18 @@ def summarize(rows: list[dict[str, Any]], meta: dict[str, str]) -> dict[str, Any
         "progress": agg["progress"],
         "by_type": agg["by_type"],
         "by_scenario": agg["by_scenario"],
+        "safety_stats": safety_totals(rows),
     }
+
+
+def safety_totals(rows: list[dict[str, Any]]) -> dict[str, int] | None:
+    """The safety layer's counts summed over the finished runs (None without a layer)."""
+    totals: dict[str, int] = {}
+    for r in rows:
+        if r.get("status") == "ok" and r.get("safety_stats"):
+            for k, v in json.loads(r["safety_stats"]).items():
+                totals[k] = totals.get(k, 0) + int(v)
+    return totals or None
 
 
 def _fmt(v: Any, digits: int = 2, pct: bool = False) -> str:
@@ -207,8 +218,12 @@ def write_report(out_dir: str | Path) -> dict[str, Any]:
               "NNS = 5 without collision, else 4 max(0, 1 - v_i/v_r); mean over runs per scenario, over "
               "scenarios per family, average over the threat families present. Progress = distance along "
               "the route / the no_action run's distance in the same time.", "",
-              "![NNS by family](plots/nns_by_family.png) ![impact speeds](plots/impact_speeds.png)", "",
-              "## Scenarios", "", *_scenario_table(summary), ""]
+              "![NNS by family](plots/nns_by_family.png) ![impact speeds](plots/impact_speeds.png)", ""]
+    if summary["safety_stats"]:
+        st = summary["safety_stats"]
+        lines += [f"Safety layer `{summary['safety']}` over all runs: "
+                  + ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in st.items()) + ".", ""]
+    lines += ["## Scenarios", "", *_scenario_table(summary), ""]
     errors = [r for r in rows if r["status"] != "ok"]
     if errors:
         lines += ["## Errors", ""]

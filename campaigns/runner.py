@@ -362,6 +362,7 @@ def execute_run(campaign: Campaign, job: RunJob, options: RunOptions | None = No
         v_r = float(ref.collision.impact_speed) if ref.collided else None
 
         # 2. The planner under test on the same draw (no_action is its own reference).
+        safety = None
         if campaign.planner.name == "no_action" and campaign.safety.name == "none" and hooks is None:
             res = ref
         else:
@@ -377,6 +378,8 @@ def execute_run(campaign: Campaign, job: RunJob, options: RunOptions | None = No
                 if callable(end_run):
                     end_run()
 
+        if safety is not None:
+            row["safety_stats"] = dict(safety.stats)   # what the layer did (mode switches, stops)
         end = res.sim_time
         dist = _distance_driven(res, end)
         ref_dist = _reference_distance(ref, end, scenario.ego.speed_mps)

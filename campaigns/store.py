@@ -62,6 +62,7 @@ COLUMNS: tuple[tuple[str, str], ...] = (
     ("planner", "TEXT"),
     ("controller", "TEXT"),
     ("safety", "TEXT"),
+    ("safety_stats", "TEXT"),              # JSON: the safety layer's counts for the run (NULL: none)
     ("error", "TEXT"),
     ("finished_at", "REAL"),
 )
@@ -93,6 +94,15 @@ class ResultsStore:
         self._db.execute(f"CREATE TABLE IF NOT EXISTS runs (\n  {cols},\n"
                          "  PRIMARY KEY (scenario_id, run_index))")
         self._db.execute("CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL)")
+        self._add_missing_columns()
+
+    def _add_missing_columns(self) -> None:
+        """A DIR written by an older version lacks newer columns: add them (NULL in old rows)
+        so that resuming into it keeps its finished runs."""
+        present = {r[1] for r in self._db.execute("PRAGMA table_info(runs)")}
+        for name, sql_type in COLUMNS:
+            if name not in present:
+                self._db.execute(f"ALTER TABLE runs ADD COLUMN {name} {sql_type.replace(' NOT NULL', '')}")
 
     # ------------------------------------------------------------------ meta
     def meta(self) -> dict[str, str]:

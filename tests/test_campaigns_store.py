@@ -48,3 +48,17 @@ def test_store_refuses_another_campaign(tmp_path):
         store.bind({"campaign_sha256": "h1", "planner": "expert"})   # same identity: resumes
         with pytest.raises(StoreMismatch, match="campaign_sha256"):
             store.bind({"campaign_sha256": "h2", "planner": "expert"})
+
+
+def test_a_dir_from_an_older_version_gains_new_columns_and_keeps_its_rows(tmp_path):
+    with ResultsStore(tmp_path) as store:
+        store.record(_row("a", 0))
+    db = sqlite3.connect(tmp_path / "results.sqlite")
+    db.execute("ALTER TABLE runs DROP COLUMN safety_stats")    # as written before the column existed
+    db.commit()
+    db.close()
+    with ResultsStore(tmp_path) as store:
+        store.record({**_row("a", 1), "safety_stats": {"plans": 3}})
+    rows = read_rows(tmp_path)
+    assert [r["run_index"] for r in rows] == [0, 1]
+    assert rows[0]["safety_stats"] is None and rows[1]["safety_stats"] == '{"plans": 3}'

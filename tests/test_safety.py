@@ -3,6 +3,7 @@ and the tracker-level variant's stop plan and obstacles (all from PlanAux, never
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -331,3 +332,20 @@ def test_closed_loop_mpc_keeps_clear_of_predicted_obstacles(tmp_path):
     assert blind.collided                       # an MPC without obstacle rows ignores them
     res, _, layer = closed_loop(tmp_path, "tracker", swerves=True, obstacle_rows=2)
     assert not res.collided and layer.stats["stops"] == 0
+
+
+def test_a_runs_row_and_summary_carry_the_layers_counts(tmp_path):
+    # constant_velocity has no aux outputs: the layer passes every plan through and says so.
+    from campaigns.jobs import plan_jobs
+    from campaigns.report import summarize
+    from campaigns.runner import RunOptions, execute_run
+    from campaigns.schema import parse_campaign
+    text = CLOSED_LOOP.format(config="") + "safety: {name: rescore}\n"
+    campaign = parse_campaign(text.replace("duration_s: 5", "duration_s: 4"), "c.yaml")
+    row = execute_run(campaign, plan_jobs(campaign)[0], RunOptions(keep_trajectory=False))
+    assert row["status"] == "ok", row["error"]
+    assert row["safety"] == "rescore"
+    assert row["safety_stats"]["plans"] == row["safety_stats"]["no_aux"] >= 4
+    assert row["safety_stats"]["mode_switches"] == 0
+    stored = dict(row, safety_stats=json.dumps(row["safety_stats"]))
+    assert summarize([stored, stored], {})["safety_stats"]["plans"] == 2 * row["safety_stats"]["plans"]
