@@ -218,7 +218,7 @@ def simulate(campaign: Campaign, scenario: ScenarioSpec, draw: Draw, planner, de
                 if world.is_offroad():
                     res.offroad_steps += 1
                 if target_id is not None:
-                    res.min_target_distance = _target_gap(world, state, target_id, res.min_target_distance)
+                    res.min_target_distance = _target_gap(world, target_id, res.min_target_distance)
             if step % traj_every == 0:
                 _sample_trajectory(world, state, target_id, res)
             state = world.step(actuation)
@@ -236,7 +236,7 @@ def simulate(campaign: Campaign, scenario: ScenarioSpec, draw: Draw, planner, de
         vels.append(state.velocity_world)
         _sample_trajectory(world, state, target_id, res)
         if target_id is not None:
-            res.min_target_distance = _target_gap(world, state, target_id, res.min_target_distance)
+            res.min_target_distance = _target_gap(world, target_id, res.min_target_distance)
         res.times, res.s_route = np.array(times), np.array(stations)
         # Jerk from the control-rate samples only: the final sample carries the contact impulse.
         res.max_abs_jerk = _max_jerk(np.array(times[:-1]), np.array(vels[:-1]))
@@ -246,7 +246,7 @@ def simulate(campaign: Campaign, scenario: ScenarioSpec, draw: Draw, planner, de
         world.close()
 
 
-def _target_gap(world, state, target_id: int, best: float | None) -> float | None:
+def _target_gap(world, target_id: int, best: float | None) -> float | None:
     """The smaller of `best` and the gap, m, between the ego's and the target's footprints."""
     for a in world.actor_states():
         if a.actor_id == target_id:

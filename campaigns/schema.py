@@ -162,6 +162,12 @@ class Campaign(_Strict):
         update: dict[str, Any] = {}
         if safety is not None and safety != self.safety.name:
             update["safety"] = SafetySpec(name=safety)
+            if safety != "none":
+                from campaigns.safety import build_safety
+                try:
+                    build_safety(update["safety"].model_dump())
+                except (ValueError, KeyError, TypeError) as exc:
+                    raise CampaignError(f"--safety: {exc}") from None
         if planner is not None and planner != self.planner.name:
             update["planner"] = PlannerSpec(name=planner)
         if controller is not None and controller != self.controller.name:

@@ -51,8 +51,9 @@ class VehicleState:
         return np.array([c * self.vx - s * self.vy, s * self.vx + c * self.vy])
 
     def is_finite(self) -> bool:
-        return all(math.isfinite(v) for v in (self.x, self.y, self.yaw, self.vx, self.vy,
-                                               self.yaw_rate, self.ax, self.steering, self.t))
+        # One sum: NaN and infinities propagate through it (called every 2 ms in the loop).
+        return math.isfinite(self.x + self.y + self.yaw + self.vx + self.vy + self.yaw_rate
+                             + self.ax + self.steering + self.t)
 
 
 @dataclass(frozen=True)

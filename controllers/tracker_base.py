@@ -61,7 +61,7 @@ class TrackerBase:
     def step(self, state: VehicleState, reference: Reference,
              obstacles: list[PredictedObstacle] | None = None) -> Actuation:
         start = time.perf_counter()
-        if not _finite_state(state):
+        if not state.is_finite():
             return self._fallback(state, "fallback: non-finite vehicle state", start)
         try:
             path = self._path_for(reference, state)
@@ -140,8 +140,3 @@ def _content_key(reference: Reference) -> bytes:
     parts.append(str(reference.max_jump_m).encode())
     return b"".join(parts)
 
-
-def _finite_state(state: VehicleState) -> bool:
-    """VehicleState.is_finite() in one sum (NaN and infinities propagate through it)."""
-    return math.isfinite(state.x + state.y + state.yaw + state.vx + state.vy + state.yaw_rate
-                         + state.ax + state.steering + state.t)

@@ -100,12 +100,6 @@ def main(args: argparse.Namespace) -> int:
         return _bad(str(exc))
     except ValueError as exc:
         return _bad(f"--planner: {exc}")
-    if args.safety is not None and args.safety != "none":
-        from campaigns.safety import build_safety
-        try:
-            build_safety(campaign.safety.model_dump())
-        except (ValueError, KeyError, TypeError) as exc:
-            return _bad(f"--safety: {exc}")
     if campaign.planner.name == "bridgead":
         from campaigns.planners.bridgead_planner import unavailable_reason
         why = unavailable_reason(campaign.planner.model_dump())
