@@ -107,3 +107,37 @@ def test_winner_takes_all_and_stages():
     assert (w.mot_reg, w.mot_cls, w.plan_reg, w.plan_cls) == (0.05, 0.1, 1.0, 0.5)
     with pytest.raises(ValueError, match="stage 3"):
         loss(out, targets(BOXES), stage=3)
+
+
+def _two_streams(ego: torch.Tensor, offset_m: float) -> tuple[dict, dict]:
+    """Outputs and targets of two streams; stream 0 plans the expert's future exactly,
+    stream 1 plans it `offset_m` too far ahead at every step (L1 error offset_m per step)."""
+    a, b = outputs(BOXES, [0, 1]), outputs(BOXES, [0, 1])
+    a["plan_modes"][0, 12:18] = ego[0]
+    b["plan_modes"][0, 12:18] = ego[0] + torch.tensor([offset_m, 0.0])
+
+    def cat(x, y):
+        if isinstance(x, torch.Tensor):
+            return torch.cat([x, y])
+        return [{k: torch.cat([u[k], v[k]]) for k in u} for u, v in zip(x, y, strict=True)]
+
+    out = {k: cat(a[k], b[k]) for k in a}
+    t = targets(BOXES, ego=ego)
+    both = {k: v + v if isinstance(v, list) else torch.cat([v, v]) for k, v in t.items()}
+    return out, both
+
+
+def test_plan_weights_make_the_planning_loss_a_weighted_mean():
+    loss = BridgeADLoss(CFG)
+    ego = torch.arange(1, 7, dtype=torch.float32)[None, :, None] * torch.tensor([5.0, 0.0])
+    out, tgt = _two_streams(ego, offset_m=1.0)
+    plain = loss(out, tgt)
+    assert float(plain["plan_reg"]) == pytest.approx(0.5, abs=1e-5)      # (0 + 1) / 2
+    same = loss(out, tgt | {"plan_weight": torch.tensor([1.0, 1.0])})
+    assert float(same["plan_reg"]) == pytest.approx(float(plain["plan_reg"]), abs=1e-6)
+    assert float(same["plan_cls"]) == pytest.approx(float(plain["plan_cls"]), rel=1e-5)
+    hard = loss(out, tgt | {"plan_weight": torch.tensor([1.0, 3.0])})
+    assert float(hard["plan_reg"]) == pytest.approx(0.75, abs=1e-5)      # (1 * 0 + 3 * 1) / 4
+    for bad in ([1.0, 0.0], [1.0, float("nan")]):
+        with pytest.raises(ValueError, match="plan_weight"):
+            loss(out, tgt | {"plan_weight": torch.tensor(bad)})

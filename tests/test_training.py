@@ -119,3 +119,52 @@ def test_non_finite_losses_are_skipped_then_training_stops(tmp_path):
         train(tiny_train_options(bad, tmp_path / "nan.pt", init=init, stage2_steps=5, max_nonfinite=2))
     log = _log(tmp_path / "nan.pt")
     assert [r.get("skipped") for r in log] == [True, True]
+
+
+def _frame_with_future(speed: float, future: np.ndarray, valid: np.ndarray | None = None):
+    frame = read_scene(list_shards(tiny_dataset())[0][0])[0]
+    frame.speed = speed
+    frame.ego_future = np.asarray(future, np.float64)
+    frame.ego_future_valid = np.ones(len(future), bool) if valid is None else valid
+    return frame
+
+
+def test_plan_weights_grow_with_the_experts_departure_from_cruising():
+    from bridgead.training.weighting import deviation_from_cruise, plan_loss_weights
+
+    t = 0.5 * np.arange(1, 7)
+    cruise = _frame_with_future(10.0, np.stack([10.0 * t, 0 * t], -1))
+    brake = _frame_with_future(10.0, np.stack([np.minimum(10.0 * t, 8.0), 0 * t], -1))
+    swerve = _frame_with_future(10.0, np.stack([10.0 * t, -1.0 * t], -1))
+    assert deviation_from_cruise(cruise) == pytest.approx(0.0, abs=1e-9)
+    assert deviation_from_cruise(brake) == pytest.approx(np.mean(np.maximum(10.0 * t - 8.0, 0)))
+    assert deviation_from_cruise(swerve) == pytest.approx(np.mean(t))
+    w = plan_loss_weights([cruise, brake, swerve], gain=2.0, cap_m=4.0)
+    assert w[0] == pytest.approx(1.0)
+    assert w[1] == pytest.approx(1.0 + 2.0 * min(np.mean(np.maximum(10.0 * t - 8.0, 0)), 4.0))
+    assert w[2] == pytest.approx(1.0 + 2.0 * np.mean(t))
+    capped = plan_loss_weights([brake], gain=2.0, cap_m=1.0)
+    assert capped[0] == pytest.approx(3.0)
+    # Invalid waypoints do not count; no valid waypoint: weight 1.
+    none_valid = _frame_with_future(10.0, np.zeros((6, 2)), np.zeros(6, bool))
+    assert plan_loss_weights([none_valid], 2.0, 4.0)[0] == pytest.approx(1.0)
+    with pytest.raises(ValueError, match="gain"):
+        plan_loss_weights([cruise], gain=-1.0, cap_m=4.0)
+
+
+def test_hard_example_weighting_reaches_the_planning_loss_and_defines_the_run(tmp_path):
+    data = tiny_dataset()
+    init = stage1_path(tiny_checkpoint())
+    plain, hard = tmp_path / "plain.pt", tmp_path / "hard.pt"
+    # Two streams: the weights form a weighted mean within the batch (one stream: no change).
+    train(tiny_train_options(data, plain, init=init, stage2_steps=1, batch_size=2))
+    train(tiny_train_options(data, hard, init=init, stage2_steps=1, batch_size=2, plan_hard_gain=2.0,
+                             plan_hard_cap_m=4.0))
+    (a,), (b,) = _log(plain), _log(hard)
+    assert a["det"] == pytest.approx(b["det"])               # same frames, same weights elsewhere
+    assert a["plan"] != pytest.approx(b["plan"])
+    cut = tmp_path / "cut.pt"
+    train(tiny_train_options(data, cut, init=init, stage2_steps=2, checkpoint_every=1, time_limit_s=1e-6,
+                             plan_hard_gain=2.0))
+    with pytest.raises(ValueError, match="other options"):
+        train(tiny_train_options(data, cut, init=init, stage2_steps=2, checkpoint_every=1))

@@ -32,6 +32,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--weight-decay", type=float, default=1e-3)
     parser.add_argument("--warmup-steps", type=int, default=100)
     parser.add_argument("--grad-clip", type=float, default=10.0)
+    parser.add_argument("--plan-hard-gain", type=float, default=0.0,
+                        help="extra planning-loss weight per metre the expert departs from cruising "
+                             "(hard-example weighting, docs/training.md); 0 = off")
+    parser.add_argument("--plan-hard-cap", type=float, default=4.0,
+                        help="deviation (m) beyond which the planning-loss weight stops growing")
     parser.add_argument("--checkpoint-every", type=int, default=200, help="steps between resume checkpoints")
     parser.add_argument("--device", default="auto", help="auto (cuda when available), cpu, cuda[:N]")
     parser.add_argument("--threads", type=int, default=None, help="torch CPU threads")
@@ -50,7 +55,8 @@ def main(args: argparse.Namespace) -> int:
                             init=args.init, seed=args.seed, batch_size=args.batch_size,
                             stage1_steps=args.stage1_steps, stage2_steps=args.stage2_steps, lr=args.lr,
                             weight_decay=args.weight_decay, warmup_steps=args.warmup_steps,
-                            grad_clip=args.grad_clip, checkpoint_every=args.checkpoint_every,
+                            grad_clip=args.grad_clip, plan_hard_gain=args.plan_hard_gain,
+                            plan_hard_cap_m=args.plan_hard_cap, checkpoint_every=args.checkpoint_every,
                             device=args.device, num_threads=args.threads, time_limit_s=args.time_limit)
     except ValidationError as exc:
         print(f"bridgead train: invalid options: {exc}", file=sys.stderr)

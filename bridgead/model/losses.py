@@ -136,16 +136,20 @@ class BridgeADLoss:
 
     # --- multi-modal trajectories --------------------------------------------------
     @staticmethod
-    def _wta(pred: torch.Tensor, scores: torch.Tensor, target: torch.Tensor, valid: torch.Tensor
-             ) -> tuple[torch.Tensor, torch.Tensor]:
-        """pred (A, M, T, 2), scores (A, M), target (A, T, 2), valid (A, T) -> summed reg, cls."""
+    def _wta(pred: torch.Tensor, scores: torch.Tensor, target: torch.Tensor, valid: torch.Tensor,
+             weight: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """pred (A, M, T, 2), scores (A, M), target (A, T, 2), valid (A, T), optional
+        per-trajectory weight (A,) -> summed (weighted) reg, cls."""
         v = valid[:, None, :, None].to(pred.dtype)
         err = ((pred - target[:, None]).abs() * v).sum(dim=(-1, -2))                     # (A, M)
         winner = err.detach().argmin(dim=-1)                                             # (A,)
         steps = valid.sum(dim=-1).clamp(min=1).to(pred.dtype)
-        reg = (err.gather(1, winner[:, None]).squeeze(1) / steps).sum()
-        cls = focal_loss(scores, F.one_hot(winner, scores.shape[-1]).to(scores.dtype))
-        return reg, cls
+        reg = err.gather(1, winner[:, None]).squeeze(1) / steps                          # (A,)
+        one_hot = F.one_hot(winner, scores.shape[-1]).to(scores.dtype)
+        if weight is None:
+            return reg.sum(), focal_loss(scores, one_hot)
+        cls = torch.stack([focal_loss(s, o) for s, o in zip(scores, one_hot, strict=True)])
+        return (weight * reg).sum(), (weight * cls).sum()
 
     def __call__(self, out: dict, targets: dict, stage: int | None = None) -> dict[str, torch.Tensor]:
         stage = self.config.stage if stage is None else stage
@@ -249,6 +253,12 @@ class BridgeADLoss:
         if not bool(keep.any()):
             zero = out["plan_modes"].sum() * 0.0
             return zero, zero
-        reg, cls = self._wta(pred[keep], scores[keep], target[keep], valid[keep])
-        n = int(keep.sum())
+        # Optional hard-example weights (bridgead.training.weighting): a weighted mean.
+        weight = targets.get("plan_weight")
+        if weight is not None:
+            weight = torch.as_tensor(weight, dtype=pred.dtype, device=dev).reshape(b)[keep]
+            if not bool(torch.isfinite(weight).all()) or bool((weight <= 0).any()):
+                raise ValueError("targets['plan_weight'] must be finite and positive")
+        reg, cls = self._wta(pred[keep], scores[keep], target[keep], valid[keep], weight)
+        n = float(weight.sum()) if weight is not None else int(keep.sum())
         return reg / n, cls / n

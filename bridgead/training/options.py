@@ -32,6 +32,10 @@ class TrainOptions(BaseModel):
     weight_decay: float = Field(1e-3, ge=0)
     warmup_steps: int = Field(100, ge=0)
     min_lr_ratio: float = Field(0.05, ge=0, le=1)
+    # Planning-loss weight 1 + gain * min(deviation, cap) per frame, deviation (m) of the
+    # expert from driving straight on at its speed (bridgead.training.weighting); 0 = off.
+    plan_hard_gain: float = Field(0.0, ge=0)
+    plan_hard_cap_m: float = Field(4.0, gt=0)
     grad_clip: float = Field(10.0, gt=0, description="max global gradient norm")
     checkpoint_every: int = Field(200, ge=1, description="optimiser steps between resume checkpoints")
     max_nonfinite: int = Field(5, ge=1, description="consecutive non-finite steps before stopping")
@@ -58,6 +62,7 @@ class TrainOptions(BaseModel):
     def fingerprint(self) -> dict:
         """What must match for a saved state to be resumed by this run."""
         keep = ("config", "ablations", "init", "seed", "batch_size", "stage1_steps", "stage2_steps", "lr",
-                "weight_decay", "warmup_steps", "min_lr_ratio", "grad_clip", "checkpoint_every")
+                "weight_decay", "warmup_steps", "min_lr_ratio", "grad_clip", "checkpoint_every",
+                "plan_hard_gain", "plan_hard_cap_m")
         return {k: (str(v) if isinstance(v, Path) else list(v) if isinstance(v, tuple) else v)
                 for k, v in self.model_dump().items() if k in keep}

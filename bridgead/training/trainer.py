@@ -33,6 +33,7 @@ from bridgead.training.checkpoint import (
 )
 from bridgead.training.options import TrainOptions
 from bridgead.training.schedule import lr_factor
+from bridgead.training.weighting import plan_loss_weights
 
 
 class TrainingDiverged(RuntimeError):
@@ -263,6 +264,8 @@ class Trainer:
         config = model.config
         inputs, targets = frames_to_batch(frames, (config.image_width, config.image_height),
                                           config.ego_status_dim, self.device)
+        if opts.plan_hard_gain > 0:
+            targets["plan_weight"] = plan_loss_weights(frames, opts.plan_hard_gain, opts.plan_hard_cap_m)
         for group in optimizer.param_groups:
             group["lr"] = opts.lr * lr_factor(step, total, opts.warmup_steps, opts.min_lr_ratio)
         optimizer.zero_grad(set_to_none=True)
