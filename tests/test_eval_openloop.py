@@ -45,6 +45,24 @@ def test_planning_l2_averages_the_steps_up_to_each_horizon():
     assert m["plan_l2_3s"] == pytest.approx(0.5)        # mean over 6 waypoints
 
 
+def test_planning_l2_is_also_split_by_hard_frames_against_the_cruising_baseline():
+    cruise = _frame()                                    # the expert keeps 10 m/s straight on
+    stop = np.stack([np.minimum(np.arange(1, T_PLAN + 1) * 5.0, 6.0), np.zeros(T_PLAN)], axis=1)
+    brake = _frame(ego_future=stop)                      # the expert stops 6 m ahead
+    m = planning_metrics([cruise, brake], [cruise.ego_future, stop])     # a perfect planner
+    assert m["plan_l2_avg"] == 0.0 and m["plan_l2_avg_hard"] == 0.0
+    assert m["plan_frames"] == 2 and m["plan_frames_hard"] == 1
+    # Cruising is exact on the first frame, wrong on the braking one.
+    expect = np.mean([np.mean(np.abs(np.arange(1, 2 * h + 1) * 5.0 - stop[:2 * h, 0])) for h in (1, 2, 3)])
+    assert m["cruise_l2_avg_hard"] == pytest.approx(expect)
+    assert m["cruise_l2_avg"] == pytest.approx(expect / 2)
+    # A planner that ignores the threat scores the cruising baseline.
+    blind = planning_metrics([cruise, brake], [cruise.ego_future, cruise.ego_future])
+    assert blind["plan_l2_avg_hard"] == pytest.approx(blind["cruise_l2_avg_hard"])
+    none_hard = planning_metrics([cruise], [cruise.ego_future])
+    assert none_hard["plan_frames_hard"] == 0 and np.isnan(none_hard["plan_l2_avg_hard"])
+
+
 def test_collision_rate_uses_boxes_at_the_same_future_time():
     car = np.array([[21.0, 0.0, 0.8, 4.6, 1.9, 1.6, 0.0, 0.0, 0.0]])   # stopped 21 m ahead
     f = _frame(car)

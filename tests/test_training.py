@@ -130,7 +130,8 @@ def _frame_with_future(speed: float, future: np.ndarray, valid: np.ndarray | Non
 
 
 def test_plan_weights_grow_with_the_experts_departure_from_cruising():
-    from bridgead.training.weighting import deviation_from_cruise, plan_loss_weights
+    from bridgead.data.cruise import deviation_from_cruise
+    from bridgead.training.weighting import plan_loss_weights
 
     t = 0.5 * np.arange(1, 7)
     cruise = _frame_with_future(10.0, np.stack([10.0 * t, 0 * t], -1))

@@ -21,6 +21,7 @@ import math
 
 import numpy as np
 
+from bridgead.data.cruise import cruise_extrapolation, deviation_from_cruise
 from bridgead.data.format import KeyFrame
 from bridgead.evaluation.boxes import bev_corners, rectangles_overlap
 
@@ -77,8 +78,11 @@ def collisions(frame: KeyFrame, plan: np.ndarray) -> np.ndarray:
     return hits
 
 
-def planning_metrics(frames: list[KeyFrame], plans: list[np.ndarray]) -> dict[str, float]:
-    """L2 (m) and collision rate at 1/2/3 s and averaged, over frames with full ego futures."""
+HARD_FRAME_M = 1.0      # a frame is "hard" when the expert departs from cruising by more (m)
+
+
+def _l2_and_collisions(frames: list[KeyFrame], plans: list[np.ndarray]) -> dict[str, float]:
+    """plan_l2_{h}s, plan_collision_{h}s, their averages and plan_frames over `frames`."""
     l2 = {h: [] for h in HORIZONS_S}
     col = {h: [] for h in HORIZONS_S}
     for frame, plan in zip(frames, plans, strict=True):
@@ -98,4 +102,26 @@ def planning_metrics(frames: list[KeyFrame], plans: list[np.ndarray]) -> dict[st
     out["plan_l2_avg"] = float(np.mean([out[f"plan_l2_{h}s"] for h in HORIZONS_S]))
     out["plan_collision_avg"] = float(np.mean([out[f"plan_collision_{h}s"] for h in HORIZONS_S]))
     out["plan_frames"] = len(l2[HORIZONS_S[-1]])
+    return out
+
+
+def planning_metrics(frames: list[KeyFrame], plans: list[np.ndarray]) -> dict[str, float]:
+    """L2 (m) and collision rate at 1/2/3 s and averaged, over frames with full ego futures.
+
+    Also, because a model that only keeps its speed scores well on mostly-cruising data:
+    `cruise_l2_avg`, the average L2 of driving straight on at the current speed (what the
+    ego status alone predicts; bridgead.data.cruise), and `plan_l2_avg_hard` /
+    `cruise_l2_avg_hard` / `plan_collision_avg_hard` on the frames where the expert
+    departs from cruising by more than HARD_FRAME_M (`plan_frames_hard` of them).
+    """
+    out = _l2_and_collisions(frames, plans)
+    cruise = [cruise_extrapolation(f.speed, len(f.ego_future)) for f in frames]
+    out["cruise_l2_avg"] = _l2_and_collisions(frames, cruise)["plan_l2_avg"]
+    hard = [i for i, f in enumerate(frames) if deviation_from_cruise(f) > HARD_FRAME_M]
+    sub = _l2_and_collisions([frames[i] for i in hard], [plans[i] for i in hard])
+    out["plan_l2_avg_hard"] = sub["plan_l2_avg"]
+    out["plan_collision_avg_hard"] = sub["plan_collision_avg"]
+    out["plan_frames_hard"] = sub["plan_frames"]
+    out["cruise_l2_avg_hard"] = _l2_and_collisions([frames[i] for i in hard],
+                                                   [cruise[i] for i in hard])["plan_l2_avg"]
     return out
