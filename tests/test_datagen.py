@@ -118,3 +118,58 @@ def test_corrupt_truncated_and_half_written_shards_are_skipped_with_a_warning(da
     with pytest.raises(ShardError):
         read_scene(npz0)
     assert json.loads(meta0.read_text())["frames"] >= 5
+
+
+def _stopped_car_scene(duration: float = 4.0):
+    from campaigns.datagen.scenes import ActorPlan, SceneSpec
+
+    car = ActorPlan(kind="car", waypoints=[(0.0, 40.0, 0.0)], target=True, role="stationary")
+    return SceneSpec(index=0, seed=0, world="straight", route="straight", ego_speed=10.0, duration=duration,
+                     family="stationary", actors=[car])
+
+
+def test_late_reaction_drives_blind_until_the_threat_is_close_and_labels_with_the_experts_plans():
+    from campaigns.datagen.record import EGO_LENGTH, EGO_REAR_OVERHANG, LateReaction, record_scene
+
+    late = record_scene(_stopped_car_scene(), late=LateReaction(headway_s=1.5))
+    assert late.takeover_time is not None and not late.collided
+    before = [f for f in late.frames if f.timestamp < late.takeover_time - 1e-6]
+    assert before and len(before) < len(late.frames)
+    # Blind until then: the ego kept its lane and speed although the expert's plan (the
+    # label) already moved out of the lane or braked for the car.
+    for f in before:
+        assert abs(f.ego2world[1, 3]) < 0.3 and f.speed > 9.0
+    assert any(abs(f.ego_future[-1, 1]) > 1.5 or f.ego_future[-1, 0] < 0.8 * 30.0 for f in before)
+    assert all(f.ego_future_valid.all() for f in late.frames)
+    # It took over when the car's gap (front bumper to the car's near end, 40 - 2.3 m)
+    # was within 1.5 s at 10 m/s, and not a plan (0.5 s, 5 m) earlier.
+    first = next(f for f in late.frames if f.timestamp >= late.takeover_time - 1e-6)
+    gap = 40.0 - 4.6 / 2 - (EGO_LENGTH - EGO_REAR_OVERHANG) - first.ego2world[0, 3]
+    assert gap < 1.5 * first.speed + 1e-6 < gap + 5.5
+    # The plain recording of the same scene labels frames with the driven future.
+    plain = record_scene(_stopped_car_scene(), late=None)
+    assert plain.takeover_time is None
+    f0, f1 = plain.frames[0], plain.frames[1]
+    driven = (np.linalg.inv(f0.ego2world) @ f1.ego2world)[:2, 3]
+    assert np.allclose(f0.ego_future[0], driven, atol=1e-4)
+
+
+def test_late_reaction_datasets_hold_only_threat_scenes_and_are_not_mixed_with_plain_ones(tmp_path):
+    from campaigns.datagen.generate import GenerateOptions, generate
+
+    assert all(sample_scene(i, 3, threats_only=True).family != "none" for i in range(40))
+    assert sample_scene(4, 3).to_json() == sample_scene(4, 3, threats_only=False).to_json()
+    out = tmp_path / "late"
+    summary = generate(GenerateOptions(out=out, scenes=1, seed=5, max_duration_s=2.0, progress=False,
+                                       late_reaction=True))
+    assert summary["errors"] == 0
+    (_, meta), = list_shards(out)
+    assert meta["scene"]["ego_future"] == "expert plan"
+    assert 1.0 <= meta["scene"]["late_reaction"]["headway_s"] <= 3.0
+    with pytest.raises(ValueError, match="use another --out"):
+        generate(GenerateOptions(out=out, scenes=1, seed=5, max_duration_s=2.0, progress=False))
+    # A dataset written before the option existed counts as a plain one.
+    manifest = json.loads((out / "dataset.json").read_text())
+    del manifest["late_reaction"]
+    (out / "dataset.json").write_text(json.dumps(manifest))
+    generate(GenerateOptions(out=out, scenes=1, seed=5, max_duration_s=2.0, progress=False))

@@ -169,3 +169,25 @@ def test_hard_example_weighting_reaches_the_planning_loss_and_defines_the_run(tm
                              plan_hard_gain=2.0))
     with pytest.raises(ValueError, match="other options"):
         train(tiny_train_options(data, cut, init=init, stage2_steps=2, checkpoint_every=1))
+
+
+def test_several_data_directories_are_used_together(tmp_path):
+    from bridgead.data.stream import SceneDataset
+    from bridgead.training import TrainOptions
+
+    data = tiny_dataset()
+    other = tmp_path / "other"
+    shutil.copytree(data, other)
+    one, both = SceneDataset(data), SceneDataset([data, other])
+    assert len(both) == 2 * len(one) and both.num_frames == 2 * one.num_frames
+    assert both.paths[len(one):] == sorted(other.glob("scene_*.npz"))
+    with pytest.raises(ValueError, match="twice"):
+        SceneDataset([data, data])
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    with pytest.raises(FileNotFoundError, match="empty"):
+        SceneDataset([data, empty])
+    assert TrainOptions(data=data, out=tmp_path / "x.pt").data == (data,)
+    train(tiny_train_options([data, other], tmp_path / "two.pt", init=stage1_path(tiny_checkpoint()),
+                             stage2_steps=1))
+    assert read_checkpoint(tmp_path / "two.pt")["meta"]["data"] == [str(data), str(other)]

@@ -40,6 +40,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="ego speed range, m/s (default 5 17)")
     parser.add_argument("--max-duration", type=float, default=None,
                         help="cap every scene at this many seconds (smoke runs, tests)")
+    parser.add_argument("--late-reaction", action="store_true",
+                        help="threat scenes where the expert reacts late (when the threat is 1-3 s "
+                             "away), labelled with its plans: recovery data for closed loop "
+                             "(docs/training.md); use its own --out")
     parser.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
 
 
@@ -61,7 +65,7 @@ def main(args: argparse.Namespace) -> int:
         opts = GenerateOptions(out=args.out, scenes=args.scenes, seed=args.seed, workers=args.workers,
                                render_size=args.render_size, store_size=args.store_size,
                                jpeg_quality=args.jpeg_quality, max_duration_s=args.max_duration,
-                               speed_range=(lo, hi))
+                               speed_range=(lo, hi), late_reaction=args.late_reaction)
         summary = generate(opts)
     except ValueError as exc:
         print(f"bridgead datagen: {exc}", file=sys.stderr)

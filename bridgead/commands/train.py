@@ -1,4 +1,4 @@
-"""`bridgead train --data DIR --config cpu --out CKPT [--ablation NAME ...] [--init CKPT]`.
+"""`bridgead train --data DIR [DIR ...] --config cpu --out CKPT [--ablation NAME ...] [--init CKPT]`.
 
 Two stages (perception, then end to end) unless --init gives a stage-1 checkpoint, in
 which case only stage 2 is trained from it (how the ablations share stage 1). Rerunning
@@ -17,7 +17,8 @@ from pathlib import Path
 def configure(parser: argparse.ArgumentParser) -> None:
     from bridgead.model.config import ABLATIONS, CONFIGS
 
-    parser.add_argument("--data", type=Path, required=True, help="dataset directory from `bridgead datagen`")
+    parser.add_argument("--data", type=Path, nargs="+", required=True,
+                        help="dataset directories from `bridgead datagen` (several are used together)")
     parser.add_argument("--config", default="cpu", choices=sorted(CONFIGS), help="model configuration")
     parser.add_argument("--out", type=Path, required=True, help="output checkpoint (.pt)")
     parser.add_argument("--ablation", action="append", default=[], choices=sorted(ABLATIONS),

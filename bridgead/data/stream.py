@@ -9,6 +9,7 @@ that a resumed run continues with exactly the frames it would have seen.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -82,17 +83,25 @@ class StreamSampler:
 
 
 class SceneDataset:
-    """The intact scenes under a data directory (corrupt shards skipped with a warning).
+    """The intact scenes under one or more data directories (corrupt shards skipped with
+    a warning), in the order given.
 
     Keeps the most recently used scenes in memory (images stay JPEG until used), enough
     for every stream to hold its current scene.
     """
 
-    def __init__(self, root: Path | str, cache_scenes: int = 8):
-        self.root = Path(root)
-        shards = list_shards(self.root)
-        if not shards:
-            raise FileNotFoundError(f"no intact scene shards (scene_*.npz with sidecar) under {self.root}")
+    def __init__(self, roots: Path | str | Sequence[Path | str], cache_scenes: int = 8):
+        self.roots = [Path(roots)] if isinstance(roots, (str, Path)) else [Path(r) for r in roots]
+        if not self.roots:
+            raise ValueError("no data directory given")
+        if len(set(self.roots)) != len(self.roots):
+            raise ValueError(f"a data directory is given twice: {[str(r) for r in self.roots]}")
+        shards = []
+        for root in self.roots:
+            found = list_shards(root)
+            if not found:
+                raise FileNotFoundError(f"no intact scene shards (scene_*.npz with sidecar) under {root}")
+            shards += found
         self.paths = [p for p, _ in shards]
         self.meta = [m for _, m in shards]
         self.lengths = [int(m["frames"]) for m in self.meta]

@@ -17,7 +17,7 @@ class TrainOptions(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
-    data: Path
+    data: tuple[Path, ...] = Field(description="dataset directories (bridgead datagen), used together")
     out: Path
     config: str = "cpu"
     ablations: tuple[str, ...] = ()
@@ -43,6 +43,16 @@ class TrainOptions(BaseModel):
     num_threads: int | None = Field(None, ge=1)
     time_limit_s: float | None = Field(None, gt=0, description="save and stop after this wall time")
     progress: bool = True
+
+    @field_validator("data", mode="before")
+    @classmethod
+    def _data(cls, value):
+        if isinstance(value, (str, Path)):
+            value = (value,)
+        value = tuple(Path(v) for v in value)
+        if not value:
+            raise ValueError("at least one data directory is needed")
+        return value
 
     @field_validator("device")
     @classmethod

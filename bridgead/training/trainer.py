@@ -245,7 +245,7 @@ class Trainer:
 
     def _save_model(self, model, config, stage: int, step: int, counters: dict, partial: bool) -> None:
         meta = {"stage": stage, "step": step, "steps": self.opts.steps_of(stage), "partial": partial,
-                "ablations": list(self.opts.ablations), "data": str(self.opts.data),
+                "ablations": list(self.opts.ablations), "data": [str(d) for d in self.opts.data],
                 "data_scenes": len(self.dataset), "data_frames": self.dataset.num_frames,
                 "seed": self.opts.seed, "batch_size": self.opts.batch_size,
                 "wall_s_stage": counters["wall_s"], "skipped_nonfinite": counters["skipped"],

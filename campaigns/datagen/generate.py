@@ -33,12 +33,21 @@ class GenerateOptions:
     progress: bool = True
     max_duration_s: float | None = None        # shorter scenes (tests, smoke runs)
     speed_range: tuple[float, float] = (5.0, 17.0)   # ego speed, m/s
+    # Late-reaction scenes (campaigns.datagen.record.LateReaction): threats only, the expert
+    # takes over when a target is LATE_HEADWAY_S away; labels are its plans.
+    late_reaction: bool = False
 
     def manifest(self) -> dict:
         return {"seed": self.seed, "max_duration_s": self.max_duration_s,
                 "speed_range": [float(v) for v in self.speed_range],
                 "render_size": list(self.render_size), "store_size": list(self.store_size),
-                "jpeg_quality": self.jpeg_quality, "generator": "campaigns.datagen", "format_version": 1}
+                "jpeg_quality": self.jpeg_quality, "late_reaction": self.late_reaction,
+                "generator": "campaigns.datagen", "format_version": 1}
+
+
+LATE_HEADWAY_S = (1.0, 3.0)    # s, uniform: when the expert takes over in a late-reaction scene
+# Manifest keys added after the first datasets were written, with the value they implied.
+_MANIFEST_DEFAULTS = {"late_reaction": False}
 
 
 def _check_manifest(opts: GenerateOptions) -> None:
@@ -47,7 +56,7 @@ def _check_manifest(opts: GenerateOptions) -> None:
     want = opts.manifest()
     if path.exists():
         have = json.loads(path.read_text())
-        have_cmp = {k: have.get(k) for k in want}
+        have_cmp = {k: have.get(k, _MANIFEST_DEFAULTS.get(k)) for k in want}
         if have_cmp != want:
             raise ValueError(f"{opts.out} holds a dataset generated with {have_cmp}, not {want}; "
                              "use another --out")
@@ -81,17 +90,26 @@ def _worker_init(torch_threads: int) -> None:
 
 def generate_one(index: int, opts: GenerateOptions) -> dict:
     """Sample, drive and write scene `index`; returns its summary (frames, family, ...)."""
-    from campaigns.datagen.record import RecordOptions, record_scene
+    import numpy as np
+
+    from campaigns.datagen.record import LateReaction, RecordOptions, record_scene
     from campaigns.datagen.scenes import clip_to_world, sample_scene
 
     t0 = time.perf_counter()
-    scene = clip_to_world(sample_scene(index, opts.seed, opts.speed_range))
+    scene = clip_to_world(sample_scene(index, opts.seed, opts.speed_range, threats_only=opts.late_reaction))
     if opts.max_duration_s is not None:
         scene.duration = min(scene.duration, opts.max_duration_s)
+    late = None
+    if opts.late_reaction:
+        headway = np.random.default_rng([opts.seed, index, 0x1A7E]).uniform(*LATE_HEADWAY_S)
+        late = LateReaction(headway_s=float(headway))
     rec = record_scene(scene, RecordOptions(render_size=opts.render_size, store_size=opts.store_size,
-                                            jpeg_quality=opts.jpeg_quality))
+                                            jpeg_quality=opts.jpeg_quality), late=late)
     info = {**scene.to_json(), "collided": rec.collided, "collision_time": rec.collision_time,
-            "frames": len(rec.frames), "wall_s": time.perf_counter() - t0}
+            "frames": len(rec.frames), "wall_s": time.perf_counter() - t0,
+            "late_reaction": None if late is None else {"headway_s": late.headway_s,
+                                                        "takeover_time": rec.takeover_time},
+            "ego_future": "expert plan" if late is not None else "driven"}
     write_scene(opts.out, index, rec.frames, info)
     return {"index": index, "frames": len(rec.frames), "family": scene.family, "world": scene.world,
             "route": scene.route, "collided": rec.collided, "wall_s": info["wall_s"]}

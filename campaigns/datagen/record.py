@@ -9,6 +9,14 @@ calibration, ego2world, ego state, command and ground truth. The simulation then
 3 s further without rendering so that every kept frame has its ego future; agents'
 futures come from their scripted motion (world.actor_future). The scene ends early at a
 collision: frames after it are not kept and ego futures past it are marked invalid.
+
+Late reaction (`LateReaction`): the expert reacts only when the threat is close. An
+expert blind to the scene's target actors drives until a target ahead of the ego is
+within `headway_s` seconds of driving at the ego's speed (ego-frame centre distance);
+from then on the full expert drives. Every key frame is labelled with the full expert's
+plan at that frame (what to do from the state reached), so the data holds the close,
+late states a learned planner gets itself into in closed loop (DAgger's point, Ross et
+al. 2011) with the reaction they need; an expert alone never gets close to a threat.
 """
 
 from __future__ import annotations
@@ -34,12 +42,18 @@ class RecordOptions:
     controller: str = "mpc"
 
 
+@dataclass(frozen=True)
+class LateReaction:
+    headway_s: float               # s, the full expert takes over when a target is this close
+
+
 @dataclass
 class RecordedScene:
     frames: list[KeyFrame]
     collided: bool
     collision_time: float | None
     sim_time: float
+    takeover_time: float | None = None      # late reaction: when the full expert took over
 
 
 def _resize(images: dict[str, np.ndarray], calib: dict, size: tuple[int, int]
@@ -99,8 +113,36 @@ def _ground_truth_arrays(world, obs, t: float) -> dict:
     }
 
 
-def record_scene(scene: SceneSpec, options: RecordOptions = RecordOptions()) -> RecordedScene:
-    """Run the scene with the expert and return its key frames (images JPEG-encoded)."""
+def _without_targets(obs):
+    """The observation with the target actors removed from its ground truth."""
+    from dataclasses import replace
+
+    gt = obs.ground_truth
+    keep = ~np.asarray(gt.is_target, bool)
+    idx = np.flatnonzero(keep)
+    blind = replace(gt, boxes=gt.boxes[keep], classes=[gt.classes[i] for i in idx],
+                    velocities=gt.velocities[keep], ids=gt.ids[keep], is_target=gt.is_target[keep],
+                    predicted_xy=None if gt.predicted_xy is None else gt.predicted_xy[keep])
+    return replace(obs, ground_truth=blind)
+
+
+def _target_within(obs, headway_s: float) -> bool:
+    """Is a target actor ahead (x > 0) closer than headway_s at the closing speed (the
+    ego's speed minus the target's forward velocity, ego frame, at least 1 m/s)? The
+    distance is a gap: from the ego's front bumper to the target's centre less half its
+    length."""
+    gt = obs.ground_truth
+    is_target = np.asarray(gt.is_target, bool)
+    boxes = np.asarray(gt.boxes, np.float64)[is_target]
+    gap = np.linalg.norm(boxes[:, :2], axis=-1) - boxes[:, 3] / 2 - (EGO_LENGTH - EGO_REAR_OVERHANG)
+    closing = float(obs.ego_state.speed) - np.asarray(gt.velocities, np.float64)[is_target, 0]
+    return bool(np.any((boxes[:, 0] > 0.0) & (gap < headway_s * np.maximum(closing, 1.0))))
+
+
+def record_scene(scene: SceneSpec, options: RecordOptions = RecordOptions(),
+                 late: LateReaction | None = None) -> RecordedScene:
+    """Run the scene with the expert (late: see the module docstring) and return its key
+    frames (images JPEG-encoded)."""
     from campaigns.observation import build_observation
     from campaigns.planners import build_planner
     from controllers import build_tracker
@@ -112,10 +154,15 @@ def record_scene(scene: SceneSpec, options: RecordOptions = RecordOptions()) -> 
                         render_size=options.render_size)
     try:
         planner = build_planner("expert")
+        blind = build_planner("expert") if late is not None else None
+        labels: list[np.ndarray] = []           # late reaction: the full expert's plan per frame
+        takeover_t = None
         tracker = build_tracker(options.controller)
         state = world.reset()
         tracker.reset(state)
         planner.reset()
+        if blind is not None:
+            blind.reset()
         dt = float(world.dt)
         ctrl_every = max(1, int(round(tracker.dt / dt)))
         plan_every = int(round(PLAN_DT / dt))
@@ -139,15 +186,27 @@ def record_scene(scene: SceneSpec, options: RecordOptions = RecordOptions()) -> 
                         break
                     plan = planner.plan(obs)
                     plan.validate()
+                    if late is not None:
+                        labels.append(np.asarray(plan.trajectory, np.float32))
+                        if takeover_t is None and _target_within(obs, late.headway_s):
+                            takeover_t = t
+                        if takeover_t is None:
+                            plan = blind.plan(_without_targets(obs))
                     reference = _plan_to_reference(plan, obs.ego2world, t)
                 actuation = tracker.step(state, reference)
             state = world.step(actuation)
             if world.collision is not None:
                 collision_time = float(world.collision.time)
                 break
-        _fill_ego_futures(frames, poses)
+        if late is None:
+            _fill_ego_futures(frames, poses)
+        else:
+            for frame, label in zip(frames, labels, strict=False):
+                frame.ego_future[:] = label
+                frame.ego_future_valid[:] = True
         return RecordedScene(frames=frames, collided=collision_time is not None,
-                             collision_time=collision_time, sim_time=float(world.time))
+                             collision_time=collision_time, sim_time=float(world.time),
+                             takeover_time=takeover_t)
     finally:
         world.close()
 

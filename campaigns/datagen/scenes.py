@@ -127,11 +127,13 @@ def _lane_traffic(rng, n: int, s_lo: float, s_hi: float, speed: float, lane_l: f
     return [_moving(_vehicle(rng), s, lane_l, speed, t_end) for s in sorted(starts)]
 
 
-def sample_scene(index: int, seed: int, speed_range: tuple[float, float] = (5.0, 17.0)) -> SceneSpec:
+def sample_scene(index: int, seed: int, speed_range: tuple[float, float] = (5.0, 17.0),
+                 threats_only: bool = False) -> SceneSpec:
     """Scene `index` of a dataset generated with `seed` (same inputs, same scene).
 
     speed_range: the ego's initial and cruise speed is uniform in it, m/s (the shipped
-    campaigns drive at 9-17 m/s)."""
+    campaigns drive at 9-17 m/s). threats_only: every scene has an adversarial encounter
+    (the families in proportion to FAMILY_P), for late-reaction data."""
     rng = np.random.default_rng([seed, index, 0x5CE])
     world, route = WORLD_ROUTES[int(rng.integers(len(WORLD_ROUTES)))]
     from campaigns.world_adapter import route_length
@@ -141,7 +143,11 @@ def sample_scene(index: int, seed: int, speed_range: tuple[float, float] = (5.0,
     duration = min(SCENE_SECONDS, (length - ROUTE_END_MARGIN_M - PLAN_HORIZON_S * v) / v)
     duration = float(max(6.0, math.floor(duration * 2) / 2))
     t_end = duration + PLAN_HORIZON_S + FUTURE_SECONDS + 1.0
-    family = str(rng.choice(FAMILIES, p=FAMILY_P))
+    family_p = np.array(FAMILY_P)
+    if threats_only:
+        family_p[FAMILIES.index("none")] = 0.0
+        family_p /= family_p.sum()
+    family = str(rng.choice(FAMILIES, p=family_p))
     # On the junction's turning routes the ego leaves the reference line at the box:
     # encounters on its own lane must happen before it.
     s_max = TURN_LIMIT_S if world == "junction" and route != "straight" else 160.0
