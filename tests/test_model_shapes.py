@@ -2,6 +2,7 @@
 
 import io
 
+import pytest
 import torch
 from model_rig import model_inputs, one_torch_thread  # noqa: F401
 
@@ -67,3 +68,28 @@ def test_paper_config_sizes_and_forward():
         for frame in range(2):
             out = model(**model_inputs(cfg, batch=1, frame=frame))
     check_shapes(cfg, out, 1)
+
+
+def test_cruise_prior_offsets_the_planned_waypoints_by_driving_on_at_the_current_speed():
+    from bridgead.model.bridgead import cruise_prior
+
+    speeds = torch.tensor([0.0, 12.0])
+    prior = cruise_prior(speeds, 6)
+    assert prior.shape == (2, 6, 2)
+    assert torch.allclose(prior[1, :, 0], 12.0 * 0.5 * torch.arange(1, 7)) and prior[..., 1].abs().max() == 0
+    assert prior[0].abs().max() == 0
+    cfg = get_config("cpu")
+    assert cfg.plan_cruise_prior
+    plain_cfg = cfg.replace(plan_cruise_prior=False)
+    torch.manual_seed(0)
+    model = BridgeAD(cfg).eval()
+    plain = BridgeAD(plain_cfg).eval()
+    plain.load_state_dict(model.state_dict())
+    inputs = model_inputs(cfg, batch=1, speed=12.0)
+    with torch.no_grad():
+        a, b = model(**inputs), plain(**inputs)
+    # Same weights: the two differ by exactly the prior in every mode (and so in the plan).
+    assert torch.allclose(a["plan_modes"] - b["plan_modes"], prior[1][None, None], atol=1e-5)
+    assert torch.allclose(a["plan"] - b["plan"], prior[1][None], atol=1e-5)
+    with pytest.raises(ValueError, match="plan_cruise_prior"):
+        cfg.replace(plan_cruise_prior=True, ego_status_dim=0)

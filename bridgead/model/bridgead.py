@@ -14,6 +14,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from bridgead.interface import PLAN_DT
 from bridgead.model import geometry as geo
 from bridgead.model.backbone import ImageEncoder, load_torchvision_resnet
 from bridgead.model.config import BridgeADConfig
@@ -27,6 +28,12 @@ from bridgead.model.motion_planning import AgentInteraction, Mot2DetFusion, Moti
 
 # Rough scales of speed (m/s), yaw rate (rad/s), accelerations (m/s^2) so the ego MLP sees O(1) inputs.
 EGO_STATUS_SCALE = (10.0, 0.5, 3.0, 3.0)
+
+
+def cruise_prior(speed: torch.Tensor, steps: int) -> torch.Tensor:
+    """(B, steps, 2) waypoints of driving straight on at speed (B,) m/s, 0.5 s apart."""
+    t = PLAN_DT * torch.arange(1, steps + 1, device=speed.device, dtype=speed.dtype)
+    return torch.stack([speed[:, None] * t, torch.zeros_like(speed[:, None] * t)], dim=-1)
 
 
 class EgoQuery(nn.Module):
@@ -143,6 +150,8 @@ class BridgeAD(nn.Module):
         plan_q, plan_modes, plan_scores = self.planning(
             ego, p2p if cfg.his_plan else None, p2p_valid, motion_q, motion_scores, agent_pos)
         self.memory.push(motion_q, motion_scores, track_ids, plan_q)
+        if cfg.plan_cruise_prior:
+            plan_modes = plan_modes + cruise_prior(ego_status.to(dev).float()[:, 0], cfg.t_plan)[:, None]
 
         # command-based selection among the planning modes
         group = command[:, None] * cfg.plan_modes + torch.arange(cfg.plan_modes, device=dev)   # (B, modes)
