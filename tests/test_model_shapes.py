@@ -93,3 +93,30 @@ def test_cruise_prior_offsets_the_planned_waypoints_by_driving_on_at_the_current
     assert torch.allclose(a["plan"] - b["plan"], prior[1][None], atol=1e-5)
     with pytest.raises(ValueError, match="plan_cruise_prior"):
         cfg.replace(plan_cruise_prior=True, ego_status_dim=0)
+
+
+def test_agent_topk_hides_all_but_the_most_confident_objects_from_the_ego():
+    from bridgead.model.bridgead import top_k_mask
+    from bridgead.model.motion_planning import AgentInteraction
+
+    scores = torch.tensor([[0.1, 0.9, 0.3, 0.05], [0.5, 0.2, 0.1, 0.7]])
+    assert top_k_mask(scores, 2).tolist() == [[False, True, True, False], [True, False, False, True]]
+    assert top_k_mask(scores, 0) is None and top_k_mask(scores, 4) is None
+    cfg = get_config("cpu")
+    assert cfg.agent_topk == 10
+    torch.manual_seed(0)
+    layer = AgentInteraction(cfg).eval()
+    agents, pos = torch.randn(2, 5, cfg.embed_dims), torch.randn(2, 5, cfg.embed_dims)
+    map_feature, map_pos = torch.randn(2, 7, cfg.embed_dims), torch.randn(2, 7, cfg.embed_dims)
+    valid = torch.cat([top_k_mask(scores, 2), torch.ones(2, 1, dtype=torch.bool)], dim=1)
+    changed = agents.clone()
+    changed[0, 0] += 5.0                       # a hidden object (stream 0, score 0.1)
+    with torch.no_grad():
+        ego_a = layer(agents, pos, map_feature, map_pos, valid)[:, -1]
+        ego_b = layer(changed, pos, map_feature, map_pos, valid)[:, -1]
+        seen_a = layer(agents, pos, map_feature, map_pos, None)[:, -1]
+        seen_b = layer(changed, pos, map_feature, map_pos, None)[:, -1]
+    assert torch.allclose(ego_a, ego_b, atol=1e-6)
+    assert not torch.allclose(seen_a[0], seen_b[0], atol=1e-4)          # without the mask it matters
+    with pytest.raises(ValueError, match="agent_topk"):
+        cfg.replace(agent_topk=cfg.num_queries + 1)

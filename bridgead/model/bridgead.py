@@ -30,6 +30,14 @@ from bridgead.model.motion_planning import AgentInteraction, Mot2DetFusion, Moti
 EGO_STATUS_SCALE = (10.0, 0.5, 3.0, 3.0)
 
 
+def top_k_mask(scores: torch.Tensor, k: int) -> torch.Tensor | None:
+    """(B, N) bool, True at the k highest scores of each row; None when k is 0 or >= N (all)."""
+    if k <= 0 or k >= scores.shape[1]:
+        return None
+    top = scores.topk(k, dim=1).indices
+    return torch.zeros_like(scores, dtype=torch.bool).scatter_(1, top, True)
+
+
 def cruise_prior(speed: torch.Tensor, steps: int) -> torch.Tensor:
     """(B, steps, 2) waypoints of driving straight on at speed (B,) m/s, 0.5 s apart."""
     t = PLAN_DT * torch.arange(1, steps + 1, device=speed.device, dtype=speed.dtype)
@@ -139,8 +147,11 @@ class BridgeAD(nn.Module):
         agent_pos = self.detection.anchor_encoder(anchor)                                # (B, N, C)
         agents = torch.cat([feature, ego[:, None]], dim=1)
         pos = torch.cat([agent_pos, self.ego_query.pos.expand(b, 1, -1)], dim=1)
+        agent_valid = top_k_mask(confidence.values, cfg.agent_topk)                       # (B, N) or None
+        valid_with_ego = None if agent_valid is None else torch.cat(
+            [agent_valid, torch.ones(b, 1, dtype=torch.bool, device=dev)], dim=1)
         for layer in self.interaction:
-            agents = layer(agents, pos, map_feature, map_embed)
+            agents = layer(agents, pos, map_feature, map_embed, valid_with_ego)
         objects, ego = agents[:, :-1], agents[:, -1]
 
         # history-enhanced motion prediction and planning
@@ -148,7 +159,7 @@ class BridgeAD(nn.Module):
             objects, history["m2m"] if cfg.his_mot else None, history["valid"])
         p2p, p2p_valid = self.memory.plan_history(b, cfg.t_p2p, cfg.embed_dims, cfg.num_plan_queries, dev)
         plan_q, plan_modes, plan_scores = self.planning(
-            ego, p2p if cfg.his_plan else None, p2p_valid, motion_q, motion_scores, agent_pos)
+            ego, p2p if cfg.his_plan else None, p2p_valid, motion_q, motion_scores, agent_pos, agent_valid)
         self.memory.push(motion_q, motion_scores, track_ids, plan_q)
         if cfg.plan_cruise_prior:
             plan_modes = plan_modes + cruise_prior(ego_status.to(dev).float()[:, 0], cfg.t_plan)[:, None]

@@ -43,6 +43,11 @@ class BridgeADConfig:
     # paper's (which regresses from k-means anchors). Most frames are cruising; with the
     # prior the planning head spends its capacity on departures from it.
     plan_cruise_prior: bool = False
+    # Agent-agent interaction and Mot2Plan attend only to the k most confident object
+    # queries (0: all of them). SparseDrive likewise hands only its top-k detections to
+    # motion planning; with few queries, mostly background, this keeps the ego's attention
+    # on what was detected.
+    agent_topk: int = 0
     # --- image encoder ---
     backbone_block: str = "bottleneck"       # "basic" (ResNet-18/34 style) or "bottleneck" (ResNet-50 style)
     backbone_layers: tuple[int, ...] = (3, 4, 6, 3)
@@ -103,6 +108,8 @@ class BridgeADConfig:
     def validate(self) -> BridgeADConfig:
         """Raise ValueError naming the first inconsistent field; return self."""
         problems: list[str] = []
+        if not 0 <= self.agent_topk <= self.num_queries:
+            problems.append(f"agent_topk {self.agent_topk} is not in 0..num_queries ({self.num_queries})")
         if self.plan_cruise_prior and self.ego_status_dim < 1:
             problems.append("plan_cruise_prior needs the speed in ego_status (ego_status_dim >= 1)")
         if self.backbone_block not in ("basic", "bottleneck"):
@@ -179,7 +186,7 @@ CPU = BridgeADConfig(
     image_height=96, image_width=256,
     backbone_block="basic", backbone_layers=(1, 1, 1, 1), backbone_widths=(16, 32, 64, 96),
     stem_width=16, fpn_levels=(1, 2, 3),
-    embed_dims=64, num_heads=4, ffn_ratio=2, dropout=0.0, plan_cruise_prior=True,
+    embed_dims=64, num_heads=4, ffn_ratio=2, dropout=0.0, plan_cruise_prior=True, agent_topk=10,
     num_queries=50, num_temp_instances=25, num_det_layers=3, num_learned_keypoints=4, num_groups=4,
     det_range=(-30.0, -30.0, 60.0, 30.0),
     num_map_queries=30, map_points=10, num_map_layers=2, map_range=(-10.0, -20.0, 50.0, 20.0),

@@ -52,8 +52,9 @@ class AgentInteraction(nn.Module):
         self.ffn = FFN(c, config.ffn_ratio, config.dropout)
 
     def forward(self, agents: torch.Tensor, agent_pos: torch.Tensor, map_feature: torch.Tensor,
-                map_pos: torch.Tensor) -> torch.Tensor:
-        agents = self.agent_agent(agents, query_pos=agent_pos)
+                map_pos: torch.Tensor, agent_valid: torch.Tensor | None = None) -> torch.Tensor:
+        """agent_valid (B, N + 1) bool: which agents may be attended to (None: all)."""
+        agents = self.agent_agent(agents, query_pos=agent_pos, key_valid=agent_valid)
         agents = self.agent_map(agents, map_feature, agent_pos, map_pos)
         return self.ffn(agents)
 
@@ -139,10 +140,10 @@ class PlanningModule(nn.Module):
         self.head = TrajectoryHead(c)
 
     def forward(self, ego: torch.Tensor, p2p: torch.Tensor | None, p2p_valid: torch.Tensor | None,
-                motion_q: torch.Tensor, motion_scores: torch.Tensor, agent_pos: torch.Tensor
-                ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+                motion_q: torch.Tensor, motion_scores: torch.Tensor, agent_pos: torch.Tensor,
+                agent_valid: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """ego (B, C); p2p (B, Mp, T_p2p, K, C), p2p_valid (B, K); motion_q (B, N, M, T_mot, C),
-        motion_scores (B, N, M), agent_pos (B, N, C).
+        motion_scores (B, N, M), agent_pos (B, N, C); agent_valid (B, N) bool or None (all).
         Returns Q_plan (B, Mp, T_plan, C), waypoints (B, Mp, T_plan, 2), scores (B, Mp)."""
         q = self.init(ego)[:, None, None] + self.mode_embed[:, None] + self.step_embed   # (B, Mp, Tp, C)
         hv = None if p2p_valid is None else p2p_valid[:, None, None, :]
@@ -154,7 +155,8 @@ class PlanningModule(nn.Module):
             q_star = motion_q.gather(2, best[:, :, None, None, None].expand(-1, -1, 1, self.t_plan, c))
             q_star = q_star.squeeze(2).transpose(1, 2)                                   # (B, Tp, N, C)
             plan_t = q.transpose(1, 2)                                                   # (B, Tp, Mp, C)
-            plan_t = self.mot2plan(plan_t, q_star, key_pos=agent_pos[:, None])          # step t <-> step t
+            valid = None if agent_valid is None else agent_valid[:, None]                # (B, 1, N)
+            plan_t = self.mot2plan(plan_t, q_star, key_pos=agent_pos[:, None], key_valid=valid)  # step t: t
             q = self.ffn(plan_t.transpose(1, 2))
         waypoints, scores = self.head(q)
         return q, waypoints, scores
