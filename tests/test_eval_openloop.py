@@ -224,9 +224,10 @@ def test_shipped_checkpoint_drives_on_at_about_the_ego_speed_on_an_empty_road():
     assert abs(last[-1, 1]) < 1.5                              # stays in its lane
 
 
-@pytest.mark.xfail(strict=True, reason="the shipped checkpoint (55 min of CPU training on 9,955 key "
-                   "frames, detection mAP 0.055) does not yet react to a stopped car: see "
-                   "bridgead/checkpoints/MODEL_CARD.md; remove this marker when a retrained one does")
+@pytest.mark.xfail(strict=True, reason="the shipped checkpoint (CPU-trained, see bridgead/checkpoints/"
+                   "MODEL_CARD.md) brakes for a stopped car only once it is about 5 m ahead: it has "
+                   "braking and swerving modes, but scores its cruising mode higher until then; "
+                   "remove this marker when a retrained one reacts at 15 m")
 def test_shipped_checkpoint_slows_or_swerves_for_a_stopped_car_ahead():
     from worlds import ActorSpec
 

@@ -6,6 +6,7 @@ from model_rig import model_inputs, one_torch_thread  # noqa: F401
 from bridgead.model.bridgead import BridgeAD
 from bridgead.model.config import get_config
 
+STEPS = 60      # optimiser steps (40 sufficed before the cpu config's top-k objects; det_reg then 5.3)
 CFG = get_config("cpu", image_height=64, image_width=128, num_queries=16, num_temp_instances=8,
                  num_map_queries=8, num_det_layers=2, num_map_layers=1)
 
@@ -31,7 +32,7 @@ def test_total_loss_falls_by_a_large_factor():
     optimizer = torch.optim.AdamW(model.parameters(), lr=3e-3, weight_decay=1e-3)
     frames = [(model_inputs(CFG, frame=f, seed=1), targets(f)) for f in range(2)]
     history = []
-    for _ in range(40):
+    for _ in range(STEPS):
         model.reset_memory()
         optimizer.zero_grad()
         total = 0.0
