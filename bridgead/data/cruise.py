@@ -10,13 +10,13 @@ from __future__ import annotations
 import numpy as np
 
 from bridgead.data.format import KeyFrame
+from bridgead.interface import PLAN_DT
 
-PLAN_DT_S = 0.5        # key-frame spacing of the ego future (DESIGN.md: 6 waypoints, 0.5 ... 3.0 s)
 
-
-def cruise_extrapolation(speed: float, steps: int, dt: float = PLAN_DT_S) -> np.ndarray:
+def cruise_extrapolation(speed: float, steps: int, dt: float = PLAN_DT) -> np.ndarray:
     """(steps, 2) rear-axle positions, ego frame, of driving straight on at constant
-    speed (m/s), at t = dt ... steps * dt. (Not constant yaw rate: the stored yaw rate
+    speed (m/s), at t = dt ... steps * dt; the model's batched torch twin is
+    bridgead.model.bridgead.cruise_prior. (Not constant yaw rate: the stored yaw rate
     carries the lane keeping's oscillation, and extrapolating it deviates more than this.)"""
     t = dt * np.arange(1, steps + 1)
     return np.stack([speed * t, np.zeros_like(t)], axis=-1)

@@ -81,27 +81,34 @@ def collisions(frame: KeyFrame, plan: np.ndarray) -> np.ndarray:
 HARD_FRAME_M = 1.0      # a frame is "hard" when the expert departs from cruising by more (m)
 
 
-def _l2_and_collisions(frames: list[KeyFrame], plans: list[np.ndarray]) -> dict[str, float]:
-    """plan_l2_{h}s, plan_collision_{h}s, their averages and plan_frames over `frames`."""
-    l2 = {h: [] for h in HORIZONS_S}
-    col = {h: [] for h in HORIZONS_S}
-    for frame, plan in zip(frames, plans, strict=True):
-        plan = np.asarray(plan, np.float64)
-        valid = np.asarray(frame.ego_future_valid, bool)
-        dist = np.linalg.norm(plan - frame.ego_future, axis=1)
-        hit = collisions(frame, plan)
-        for h in HORIZONS_S:
-            n = h * STEPS_PER_S
-            if valid[:n].all():
-                l2[h].append(dist[:n].mean())
-                col[h].append(hit[:n].mean())
+FrameErrors = dict[int, tuple[float, float]]     # horizon (s) -> (L2 m, collision rate)
+
+
+def _frame_errors(frame: KeyFrame, plan: np.ndarray, with_collisions: bool = True) -> FrameErrors:
+    """A frame's L2 and collision rate up to each horizon whose ego future is all valid
+    (collision rate NaN without `with_collisions`)."""
+    plan = np.asarray(plan, np.float64)
+    valid = np.asarray(frame.ego_future_valid, bool)
+    dist = np.linalg.norm(plan - frame.ego_future, axis=1)
+    hit = collisions(frame, plan) if with_collisions else np.full(len(plan), np.nan)
+    errors: FrameErrors = {}
+    for h in HORIZONS_S:
+        n = h * STEPS_PER_S
+        if valid[:n].all():
+            errors[h] = (float(dist[:n].mean()), float(hit[:n].mean()))
+    return errors
+
+
+def _aggregate(errors: list[FrameErrors]) -> dict[str, float]:
+    """plan_l2_{h}s, plan_collision_{h}s, their averages and plan_frames over the frames' errors."""
     out: dict[str, float] = {}
     for h in HORIZONS_S:
-        out[f"plan_l2_{h}s"] = float(np.mean(l2[h])) if l2[h] else float("nan")
-        out[f"plan_collision_{h}s"] = float(np.mean(col[h])) if col[h] else float("nan")
+        values = [e[h] for e in errors if h in e]
+        out[f"plan_l2_{h}s"] = float(np.mean([v[0] for v in values])) if values else float("nan")
+        out[f"plan_collision_{h}s"] = float(np.mean([v[1] for v in values])) if values else float("nan")
     out["plan_l2_avg"] = float(np.mean([out[f"plan_l2_{h}s"] for h in HORIZONS_S]))
     out["plan_collision_avg"] = float(np.mean([out[f"plan_collision_{h}s"] for h in HORIZONS_S]))
-    out["plan_frames"] = len(l2[HORIZONS_S[-1]])
+    out["plan_frames"] = sum(HORIZONS_S[-1] in e for e in errors)
     return out
 
 
@@ -114,14 +121,15 @@ def planning_metrics(frames: list[KeyFrame], plans: list[np.ndarray]) -> dict[st
     `cruise_l2_avg_hard` / `plan_collision_avg_hard` on the frames where the expert
     departs from cruising by more than HARD_FRAME_M (`plan_frames_hard` of them).
     """
-    out = _l2_and_collisions(frames, plans)
-    cruise = [cruise_extrapolation(f.speed, len(f.ego_future)) for f in frames]
-    out["cruise_l2_avg"] = _l2_and_collisions(frames, cruise)["plan_l2_avg"]
+    model = [_frame_errors(f, p) for f, p in zip(frames, plans, strict=True)]
+    cruise = [_frame_errors(f, cruise_extrapolation(f.speed, len(f.ego_future)), with_collisions=False)
+              for f in frames]
     hard = [i for i, f in enumerate(frames) if deviation_from_cruise(f) > HARD_FRAME_M]
-    sub = _l2_and_collisions([frames[i] for i in hard], [plans[i] for i in hard])
+    out = _aggregate(model)
+    out["cruise_l2_avg"] = _aggregate(cruise)["plan_l2_avg"]
+    sub = _aggregate([model[i] for i in hard])
     out["plan_l2_avg_hard"] = sub["plan_l2_avg"]
     out["plan_collision_avg_hard"] = sub["plan_collision_avg"]
     out["plan_frames_hard"] = sub["plan_frames"]
-    out["cruise_l2_avg_hard"] = _l2_and_collisions([frames[i] for i in hard],
-                                                   [cruise[i] for i in hard])["plan_l2_avg"]
+    out["cruise_l2_avg_hard"] = _aggregate([cruise[i] for i in hard])["plan_l2_avg"]
     return out

@@ -39,9 +39,11 @@ def top_k_mask(scores: torch.Tensor, k: int) -> torch.Tensor | None:
 
 
 def cruise_prior(speed: torch.Tensor, steps: int) -> torch.Tensor:
-    """(B, steps, 2) waypoints of driving straight on at speed (B,) m/s, 0.5 s apart."""
+    """(B, steps, 2) waypoints of driving straight on at speed (B,) m/s, PLAN_DT apart
+    (bridgead.data.cruise.cruise_extrapolation for one frame in numpy)."""
     t = PLAN_DT * torch.arange(1, steps + 1, device=speed.device, dtype=speed.dtype)
-    return torch.stack([speed[:, None] * t, torch.zeros_like(speed[:, None] * t)], dim=-1)
+    x = speed[:, None] * t                                                               # (B, steps)
+    return torch.stack([x, torch.zeros_like(x)], dim=-1)
 
 
 class EgoQuery(nn.Module):

@@ -21,13 +21,15 @@ FOCAL_ALPHA = 0.25
 FOCAL_GAMMA = 2.0
 
 
-def focal_loss(logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-    """Sigmoid focal loss (Lin et al. 2017), summed. logits, target: same shape, target in {0, 1}."""
+def focal_loss(logits: torch.Tensor, target: torch.Tensor, dim: int | None = None) -> torch.Tensor:
+    """Sigmoid focal loss (Lin et al. 2017), summed over `dim` (None: everything).
+    logits, target: same shape, target in {0, 1}."""
     p = logits.sigmoid()
     ce = F.binary_cross_entropy_with_logits(logits, target, reduction="none")
     p_t = p * target + (1 - p) * (1 - target)
     alpha = FOCAL_ALPHA * target + (1 - FOCAL_ALPHA) * (1 - target)
-    return (alpha * (1 - p_t) ** FOCAL_GAMMA * ce).sum()
+    loss = alpha * (1 - p_t) ** FOCAL_GAMMA * ce
+    return loss.sum() if dim is None else loss.sum(dim=dim)
 
 
 def focal_cost(logits: torch.Tensor, classes: torch.Tensor) -> torch.Tensor:
@@ -145,11 +147,10 @@ class BridgeADLoss:
         winner = err.detach().argmin(dim=-1)                                             # (A,)
         steps = valid.sum(dim=-1).clamp(min=1).to(pred.dtype)
         reg = err.gather(1, winner[:, None]).squeeze(1) / steps                          # (A,)
-        one_hot = F.one_hot(winner, scores.shape[-1]).to(scores.dtype)
-        if weight is None:
-            return reg.sum(), focal_loss(scores, one_hot)
-        cls = torch.stack([focal_loss(s, o) for s, o in zip(scores, one_hot, strict=True)])
-        return (weight * reg).sum(), (weight * cls).sum()
+        cls = focal_loss(scores, F.one_hot(winner, scores.shape[-1]).to(scores.dtype), dim=-1)   # (A,)
+        if weight is not None:
+            reg, cls = weight * reg, weight * cls
+        return reg.sum(), cls.sum()
 
     def __call__(self, out: dict, targets: dict, stage: int | None = None) -> dict[str, torch.Tensor]:
         stage = self.config.stage if stage is None else stage

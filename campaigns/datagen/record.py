@@ -12,8 +12,8 @@ collision: frames after it are not kept and ego futures past it are marked inval
 
 Late reaction (`LateReaction`): the expert reacts only when the threat is close. An
 expert blind to the scene's target actors drives until a target ahead of the ego is
-within `headway_s` seconds of driving at the ego's speed (ego-frame centre distance);
-from then on the full expert drives. Every key frame is labelled with the full expert's
+within `headway_s` seconds at the closing speed (the gap from the ego's front bumper,
+`_target_within`); from then on the full expert drives. Every key frame is labelled with the full expert's
 plan at that frame (what to do from the state reached), so the data holds the close,
 late states a learned planner gets itself into in closed loop (DAgger's point, Ross et
 al. 2011) with the reaction they need; an expert alone never gets close to a threat.
