@@ -141,3 +141,49 @@ def test_plan_weights_make_the_planning_loss_a_weighted_mean():
     for bad in ([1.0, 0.0], [1.0, float("nan")]):
         with pytest.raises(ValueError, match="plan_weight"):
             loss(out, tgt | {"plan_weight": torch.tensor(bad)})
+
+
+def _duplicate_modes(ego: torch.Tensor) -> dict:
+    """Outputs whose STRAIGHT modes 12 and 13 both plan the expert's future exactly and
+    modes 14..17 plan it 3 m too far ahead at every step."""
+    out = outputs(BOXES, [0, 1])
+    out["plan_modes"][0, 12:14] = ego[0]
+    out["plan_modes"][0, 14:18] = ego[0] + torch.tensor([3.0, 0.0])
+    out["plan_scores"] = torch.zeros(1, 18, requires_grad=True)
+    return out
+
+
+def test_soft_plan_scores_share_the_target_between_identical_modes():
+    ego = torch.arange(1, 7, dtype=torch.float32)[None, :, None] * torch.tensor([5.0, 0.0])
+    focal_out, soft_out = _duplicate_modes(ego), _duplicate_modes(ego)
+    BridgeADLoss(CFG)(focal_out, targets(BOXES, ego=ego))["plan_cls"].backward()
+    soft_cfg = CFG.replace(plan_score_loss="soft", plan_score_temperature=0.5)
+    BridgeADLoss(soft_cfg)(soft_out, targets(BOXES, ego=ego))["plan_cls"].backward()
+    focal_grad, soft_grad = focal_out["plan_scores"].grad[0], soft_out["plan_scores"].grad[0]
+    # Focal on the winner: one of the two exact modes is pushed up, its twin down.
+    assert float(focal_grad[12]) * float(focal_grad[13]) < 0
+    # Soft: both exact modes are pushed up alike, the 3 m-off modes down, other commands untouched.
+    assert float(soft_grad[12]) == pytest.approx(float(soft_grad[13])) and float(soft_grad[12]) < 0
+    assert bool((soft_grad[14:18] > 0).all()) and bool((soft_grad[:12] == 0).all())
+
+
+def test_soft_plan_score_loss_is_smallest_at_the_target_distribution():
+    ego = torch.arange(1, 7, dtype=torch.float32)[None, :, None] * torch.tensor([5.0, 0.0])
+    loss = BridgeADLoss(CFG.replace(plan_score_loss="soft", plan_score_temperature=0.5))
+    out = _duplicate_modes(ego)
+    target = torch.softmax(-torch.tensor([0.0, 0.0, 3.0, 3.0, 3.0, 3.0]) / 0.5, dim=0)
+    with torch.no_grad():
+        out["plan_scores"][0, 12:18] = target.log()
+    best = float(loss(out, targets(BOXES, ego=ego))["plan_cls"])
+    entropy = float(-(target * target.log()).sum())
+    assert best == pytest.approx(entropy, rel=1e-4)
+    with torch.no_grad():
+        out["plan_scores"][0, 14] += 4.0                 # more weight on a wrong mode
+    assert float(loss(out, targets(BOXES, ego=ego))["plan_cls"]) > best + 0.05
+
+
+def test_plan_score_loss_settings_are_validated():
+    with pytest.raises(ValueError, match="plan_score_loss"):
+        CFG.replace(plan_score_loss="hinge")
+    with pytest.raises(ValueError, match="plan_score_temperature"):
+        CFG.replace(plan_score_temperature=0.0)

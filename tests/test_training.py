@@ -191,3 +191,34 @@ def test_several_data_directories_are_used_together(tmp_path):
     train(tiny_train_options([data, other], tmp_path / "two.pt", init=stage1_path(tiny_checkpoint()),
                              stage2_steps=1))
     assert read_checkpoint(tmp_path / "two.pt")["meta"]["data"] == [str(data), str(other)]
+
+
+def test_config_overrides_reach_the_saved_config_and_define_the_run(tmp_path):
+    from bridgead.commands.train import parse_overrides
+    from bridgead.model.checkpoint import load_checkpoint
+    from bridgead.training import TrainOptions
+
+    assert parse_overrides(["plan_score_loss=soft", "plan_clearance_score=true", "agent_topk=5",
+                            "plan_score_temperature=0.25"]) == {
+        "plan_score_loss": "soft", "plan_clearance_score": True, "agent_topk": 5,
+        "plan_score_temperature": 0.25}
+    with pytest.raises(ValueError, match="FIELD=VALUE"):
+        parse_overrides(["plan_score_loss"])
+    data = tiny_dataset()
+    init = stage1_path(tiny_checkpoint())
+    soft = tmp_path / "soft.pt"
+    train(tiny_train_options(data, soft, init=init, stage2_steps=1,
+                             config_overrides={"plan_score_loss": "soft", "plan_clearance_score": True}))
+    model, _ = load_checkpoint(soft, None, "cpu")
+    assert model.config.plan_score_loss == "soft" and model.clearance is not None
+    cut = tmp_path / "cut.pt"
+    train(tiny_train_options(data, cut, init=init, stage2_steps=2, checkpoint_every=1, time_limit_s=1e-6,
+                             config_overrides={"plan_score_loss": "soft"}))
+    with pytest.raises(ValueError, match="other options"):
+        train(tiny_train_options(data, cut, init=init, stage2_steps=2, checkpoint_every=1))
+    for bad, message in (({"plan_score_loss": "hinge"}, "plan_score_loss"),
+                         ({"stage": 1}, "cannot be set"), ({"no_such_field": 1}, "cannot be set"),
+                         ({"plan_clearance_score": "yes"}, "of type bool"),
+                         ({"agent_topk": 2.5}, "of type int")):
+        with pytest.raises(ValueError, match=message):
+            TrainOptions(data=data, out=soft, config_overrides=bad)

@@ -38,12 +38,37 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              "(hard-example weighting, docs/training.md); 0 = off")
     parser.add_argument("--plan-hard-cap", type=float, default=4.0,
                         help="deviation (m) beyond which the planning-loss weight stops growing")
+    parser.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE", dest="overrides",
+                        help="set a model-config field on top of --config (repeatable), e.g. "
+                             "plan_score_loss=soft or plan_clearance_score=true (docs/training.md)")
     parser.add_argument("--checkpoint-every", type=int, default=200, help="steps between resume checkpoints")
     parser.add_argument("--device", default="auto", help="auto (cuda when available), cpu, cuda[:N]")
     parser.add_argument("--threads", type=int, default=None, help="torch CPU threads")
     parser.add_argument("--time-limit", type=float, default=None,
                         help="save a resumable state and stop after this many seconds")
     parser.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
+
+
+def parse_overrides(items: list[str]) -> dict[str, bool | int | float | str]:
+    """["plan_score_loss=soft", "plan_clearance_score=true"] -> typed values (true/false,
+    integers and decimals are converted; anything else stays a string)."""
+    out: dict[str, bool | int | float | str] = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        if not sep or not key:
+            raise ValueError(f"--set {item!r} is not FIELD=VALUE")
+        value: bool | int | float | str = text
+        if text.lower() in ("true", "false"):
+            value = text.lower() == "true"
+        else:
+            for kind in (int, float):
+                try:
+                    value = kind(text)
+                    break
+                except ValueError:
+                    continue
+        out[key.strip()] = value
+    return out
 
 
 def main(args: argparse.Namespace) -> int:
@@ -58,8 +83,9 @@ def main(args: argparse.Namespace) -> int:
                             weight_decay=args.weight_decay, warmup_steps=args.warmup_steps,
                             grad_clip=args.grad_clip, plan_hard_gain=args.plan_hard_gain,
                             plan_hard_cap_m=args.plan_hard_cap, checkpoint_every=args.checkpoint_every,
+                            config_overrides=parse_overrides(args.overrides),
                             device=args.device, num_threads=args.threads, time_limit_s=args.time_limit)
-    except ValidationError as exc:
+    except (ValidationError, ValueError) as exc:      # ValueError: a malformed --set
         print(f"bridgead train: invalid options: {exc}", file=sys.stderr)
         return 2
     try:

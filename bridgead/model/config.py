@@ -48,6 +48,18 @@ class BridgeADConfig:
     # motion planning; with few queries, mostly background, this keeps the ego's attention
     # on what was detected.
     agent_topk: int = 0
+    # How the planning mode scores are trained. "focal": sigmoid focal loss with the
+    # winner-takes-all mode as the only positive (SparseDrive's, which BridgeAD keeps).
+    # "soft": softmax cross-entropy against softmax(-error / plan_score_temperature) over
+    # the command's modes, error = mean waypoint distance (m) to the expert's plan: an
+    # imitation target over candidate trajectories as in VADv2 (Jiang et al. 2024) and
+    # Hydra-MDP (Li et al. 2024); near-identical modes share the target instead of all
+    # but one being pushed down as negatives. This testbed's choice, not the paper's.
+    plan_score_loss: str = "focal"
+    # Add a learned score term from each planning mode's clearance to the detected agents'
+    # predicted motion (bridgead.model.clearance): this testbed's addition, not the paper's.
+    plan_clearance_score: bool = False
+    plan_score_temperature: float = 0.5
     # --- image encoder ---
     backbone_block: str = "bottleneck"       # "basic" (ResNet-18/34 style) or "bottleneck" (ResNet-50 style)
     backbone_layers: tuple[int, ...] = (3, 4, 6, 3)
@@ -110,6 +122,10 @@ class BridgeADConfig:
         problems: list[str] = []
         if not 0 <= self.agent_topk <= self.num_queries:
             problems.append(f"agent_topk {self.agent_topk} is not in 0..num_queries ({self.num_queries})")
+        if self.plan_score_loss not in ("focal", "soft"):
+            problems.append(f"plan_score_loss {self.plan_score_loss!r} is not 'focal' or 'soft'")
+        if not self.plan_score_temperature > 0:
+            problems.append(f"plan_score_temperature {self.plan_score_temperature} must be > 0 (m)")
         if self.plan_cruise_prior and self.ego_status_dim < 1:
             problems.append("plan_cruise_prior needs the speed in ego_status (ego_status_dim >= 1)")
         if self.backbone_block not in ("basic", "bottleneck"):

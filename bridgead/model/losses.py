@@ -139,15 +139,23 @@ class BridgeADLoss:
     # --- multi-modal trajectories --------------------------------------------------
     @staticmethod
     def _wta(pred: torch.Tensor, scores: torch.Tensor, target: torch.Tensor, valid: torch.Tensor,
-             weight: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+             weight: torch.Tensor | None = None, soft_temperature: float | None = None
+             ) -> tuple[torch.Tensor, torch.Tensor]:
         """pred (A, M, T, 2), scores (A, M), target (A, T, 2), valid (A, T), optional
-        per-trajectory weight (A,) -> summed (weighted) reg, cls."""
+        per-trajectory weight (A,) -> summed (weighted) reg, cls. Scores: focal loss on the
+        winner, or with `soft_temperature` (m) softmax cross-entropy against
+        softmax(-mean waypoint distance / temperature)."""
         v = valid[:, None, :, None].to(pred.dtype)
         err = ((pred - target[:, None]).abs() * v).sum(dim=(-1, -2))                     # (A, M)
         winner = err.detach().argmin(dim=-1)                                             # (A,)
         steps = valid.sum(dim=-1).clamp(min=1).to(pred.dtype)
         reg = err.gather(1, winner[:, None]).squeeze(1) / steps                          # (A,)
-        cls = focal_loss(scores, F.one_hot(winner, scores.shape[-1]).to(scores.dtype), dim=-1)   # (A,)
+        if soft_temperature is None:
+            cls = focal_loss(scores, F.one_hot(winner, scores.shape[-1]).to(scores.dtype), dim=-1)  # (A,)
+        else:
+            dist = ((pred - target[:, None]).detach().norm(dim=-1) * v[..., 0]).sum(-1) / steps[:, None]
+            soft = torch.softmax(-dist / soft_temperature, dim=-1)                       # (A, M)
+            cls = -(soft * torch.log_softmax(scores, dim=-1)).sum(dim=-1)                # (A,)
         if weight is not None:
             reg, cls = weight * reg, weight * cls
         return reg.sum(), cls.sum()
@@ -260,6 +268,7 @@ class BridgeADLoss:
             weight = torch.as_tensor(weight, dtype=pred.dtype, device=dev).reshape(b)[keep]
             if not bool(torch.isfinite(weight).all()) or bool((weight <= 0).any()):
                 raise ValueError("targets['plan_weight'] must be finite and positive")
-        reg, cls = self._wta(pred[keep], scores[keep], target[keep], valid[keep], weight)
+        temperature = self.config.plan_score_temperature if self.config.plan_score_loss == "soft" else None
+        reg, cls = self._wta(pred[keep], scores[keep], target[keep], valid[keep], weight, temperature)
         n = float(weight.sum()) if weight is not None else int(keep.sum())
         return reg / n, cls / n

@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 
 class TrainOptions(BaseModel):
@@ -36,6 +37,9 @@ class TrainOptions(BaseModel):
     # expert from driving straight on at its speed (bridgead.training.weighting); 0 = off.
     plan_hard_gain: float = Field(0.0, ge=0)
     plan_hard_cap_m: float = Field(4.0, gt=0)
+    # BridgeADConfig fields set on top of the named configuration (`--set FIELD=VALUE`),
+    # e.g. {"plan_score_loss": "soft"}; checked against the config when the run starts.
+    config_overrides: dict[str, bool | int | float | str] = Field(default_factory=dict)
     grad_clip: float = Field(10.0, gt=0, description="max global gradient norm")
     checkpoint_every: int = Field(200, ge=1, description="optimiser steps between resume checkpoints")
     max_nonfinite: int = Field(5, ge=1, description="consecutive non-finite steps before stopping")
@@ -53,6 +57,26 @@ class TrainOptions(BaseModel):
         if not value:
             raise ValueError("at least one data directory is needed")
         return value
+
+    @model_validator(mode="after")
+    def _overrides(self) -> TrainOptions:
+        """Each override names a settable field, has that field's type, and leaves a valid config."""
+        from bridgead.model.config import BridgeADConfig, get_config
+
+        defaults = {f.name: f.default for f in dataclasses.fields(BridgeADConfig)}
+        settable = sorted(set(defaults) - {"name", "stage", "loss_weights"})
+        for key, value in self.config_overrides.items():
+            if key not in settable:
+                raise ValueError(f"config field {key!r} cannot be set; settable: {settable}")
+            want = type(defaults[key])
+            ok = (isinstance(value, bool) if want is bool else
+                  isinstance(value, (int, float)) and not isinstance(value, bool) if want is float else
+                  isinstance(value, want) and not isinstance(value, bool))
+            if not ok:
+                raise ValueError(f"config field {key!r} takes a value of type {want.__name__}, not {value!r}")
+        if self.config_overrides:
+            get_config(self.config, **self.config_overrides)     # raises ValueError naming the problem
+        return self
 
     @field_validator("device")
     @classmethod
@@ -73,6 +97,6 @@ class TrainOptions(BaseModel):
         """What must match for a saved state to be resumed by this run."""
         keep = ("config", "ablations", "init", "seed", "batch_size", "stage1_steps", "stage2_steps", "lr",
                 "weight_decay", "warmup_steps", "min_lr_ratio", "grad_clip", "checkpoint_every",
-                "plan_hard_gain", "plan_hard_cap_m")
+                "plan_hard_gain", "plan_hard_cap_m", "config_overrides")
         return {k: (str(v) if isinstance(v, Path) else list(v) if isinstance(v, tuple) else v)
                 for k, v in self.model_dump().items() if k in keep}

@@ -63,6 +63,8 @@ def build_config(opts: TrainOptions, stage: int):
     config = get_config(opts.config)
     for name in opts.ablations:
         config = apply_ablation(config, name)
+    if opts.config_overrides:
+        config = config.replace(**opts.config_overrides)
     return config.replace(stage=stage)
 
 

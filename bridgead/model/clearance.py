@@ -1,0 +1,82 @@
+"""Clearance-aware planning scores: a learned score term from how close each planning
+mode passes to the detected agents' predicted motion.
+
+Why: the planning queries never see where their own waypoints end up (the waypoints
+are decoded from them afterwards), so the mode score cannot tell a mode that runs into
+a detected car from one that stops short of it. This module gives the score head that
+geometry explicitly: for every mode and plan step, a confidence-weighted occupancy of
+the detected agents (their most likely predicted mode) around the ego's footprint
+centre at several length scales; a small MLP maps it to a score offset. Everything it
+reads is the model's own output, detached (no ground truth, no hand-set rule): what
+the occupancy means for the score is learned by imitation like the rest of the score.
+This testbed's addition, not the paper's; `BridgeADConfig.plan_clearance_score`.
+
+Shapes: B streams, Mp planning modes, N agents, M motion modes, T plan steps, S scales.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from bridgead.model.layers import mlp
+
+SCALES_M = (1.5, 3.0, 6.0)        # occupancy kernel widths (m): touching, close, near
+EGO_CENTRE_AHEAD_M = 1.4          # footprint centre ahead of the rear axle (4.5 m car, 0.85 m overhang)
+STILL_M = 0.05                    # a step shorter than this keeps the previous heading
+
+
+def footprint_centres(waypoints: torch.Tensor) -> torch.Tensor:
+    """(..., T, 2) rear-axle waypoints -> (..., T, 2) footprint centres, placed ahead along
+    the heading of the path into each waypoint (the +x axis until the path moves)."""
+    prev = torch.cat([torch.zeros_like(waypoints[..., :1, :]), waypoints[..., :-1, :]], dim=-2)
+    step = waypoints - prev
+    length = step.norm(dim=-1, keepdim=True)
+    heading = torch.zeros_like(step)
+    heading[..., 0] = 1.0
+    moving = (length > STILL_M).expand_as(step)
+    heading = torch.where(moving, step / length.clamp(min=STILL_M), heading)
+    # Standing still after moving keeps the last moving heading.
+    for t in range(1, heading.shape[-2]):
+        still = ~moving[..., t, :]
+        heading[..., t, :] = torch.where(still, heading[..., t - 1, :], heading[..., t, :])
+    return waypoints + EGO_CENTRE_AHEAD_M * heading
+
+
+def agent_occupancy(ego_xy: torch.Tensor, agent_xy: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
+    """ego_xy (B, Mp, T, 2), agent_xy (B, N, T, 2), weight (B, N) -> (B, Mp, T, S):
+    sum over agents of weight * exp(-d^2 / (2 s^2)) for each scale s of SCALES_M."""
+    d2 = ((ego_xy[:, :, None] - agent_xy[:, None]) ** 2).sum(dim=-1)                    # (B, Mp, N, T)
+    scales = torch.tensor(SCALES_M, dtype=ego_xy.dtype, device=ego_xy.device)
+    kernel = torch.exp(-d2[..., None] / (2 * scales ** 2))                               # (B, Mp, N, T, S)
+    return (weight[:, None, :, None, None] * kernel).sum(dim=2)
+
+
+class ClearanceScore(nn.Module):
+    """Planning-mode score offsets (B, Mp) from the occupancy features; starts at zero
+    (the last layer is zero-initialised), so adding it to a trained model changes nothing
+    until it is trained."""
+
+    def __init__(self, t_plan: int, hidden: int) -> None:
+        super().__init__()
+        self.t_plan = t_plan
+        self.net = mlp(t_plan * len(SCALES_M), hidden, 1)
+        nn.init.zeros_(self.net[-1].weight)
+        nn.init.zeros_(self.net[-1].bias)
+
+    def forward(self, plan_modes: torch.Tensor, agent_xy: torch.Tensor, motion: torch.Tensor,
+                motion_scores: torch.Tensor, confidence: torch.Tensor,
+                agent_valid: torch.Tensor | None) -> torch.Tensor:
+        """plan_modes (B, Mp, T, 2) ego frame; agent_xy (B, N, 2) centres; motion (B, N, M,
+        T_mot, 2) offsets from the centres; motion_scores (B, N, M); confidence (B, N) in
+        [0, 1]; agent_valid (B, N) bool or None (all). Inputs are detached here."""
+        t = self.t_plan
+        best = motion_scores.detach().argmax(dim=-1)                                     # (B, N)
+        offsets = motion.detach()[..., :t, :]
+        idx = best[:, :, None, None, None].expand(-1, -1, 1, t, 2)
+        future = agent_xy.detach()[:, :, None] + offsets.gather(2, idx).squeeze(2)       # (B, N, T, 2)
+        weight = confidence.detach()
+        if agent_valid is not None:
+            weight = weight * agent_valid.to(weight.dtype)
+        occupancy = agent_occupancy(footprint_centres(plan_modes.detach()), future, weight)  # (B, Mp, T, S)
+        return self.net(occupancy.flatten(start_dim=-2)).squeeze(-1)                     # (B, Mp)
