@@ -17,9 +17,8 @@ from bridgead.interface import ACTOR_CLASSES, CAMERA_NAMES, MAP_CLASSES, Observa
 from bridgead.model import geometry as geo
 from bridgead.model.bridgead import BridgeAD
 from bridgead.model.checkpoint import load_checkpoint
-from bridgead.model.config import ABLATIONS, BridgeADConfig, apply_ablation, get_config
+from bridgead.model.config import VARIANT_FIELDS, BridgeADConfig, apply_ablation, get_config
 
-ABLATION_FIELDS = frozenset(field for change in ABLATIONS.values() for field in change)
 DEFAULT_CHECKPOINT = Path(__file__).resolve().parent / "checkpoints" / "bridgead_cpu.pt"
 
 
@@ -27,8 +26,8 @@ class BridgeADPlanner:
     """Planner adapter. `config`: "cpu" | "paper" | a BridgeADConfig | None (the checkpoint's own).
 
     A checkpoint must match `config` (ValueError naming the fields otherwise); with a config
-    name, its ablation switches may differ (an ablation checkpoint runs as trained) unless
-    `ablation` is given, which then must match too.
+    name, its ablation switches and planning options (config.VARIANT_FIELDS) may differ (such
+    a checkpoint runs as trained) unless `ablation` is given, which then must match too.
     checkpoint None loads the shipped default (bridgead/checkpoints/bridgead_cpu.pt) for
     the cpu configuration; without one it raises unless allow_random_init=True (tests).
     Aux outputs keep boxes and map elements whose score is at least `score_threshold`.
@@ -56,9 +55,10 @@ class BridgeADPlanner:
         if checkpoint is None and config in (None, "cpu") and DEFAULT_CHECKPOINT.is_file():
             checkpoint = DEFAULT_CHECKPOINT
         if checkpoint is not None:
-            # A named base config accepts a checkpoint trained with ablation switches off (the
-            # checkpoint's switches are used); sizes and everything else must match.
-            ignore = ABLATION_FIELDS if isinstance(config, str) and ablation is None else frozenset()
+            # A named base config accepts a checkpoint trained with other switches (ablations,
+            # the planning options of VARIANT_FIELDS; the checkpoint's own are used); sizes and
+            # everything else must match.
+            ignore = VARIANT_FIELDS if isinstance(config, str) and ablation is None else frozenset()
             self.model, self.metadata = load_checkpoint(checkpoint, cfg, self.device, ignore)
             self.checkpoint = Path(checkpoint)
         elif allow_random_init:

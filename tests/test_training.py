@@ -222,3 +222,24 @@ def test_config_overrides_reach_the_saved_config_and_define_the_run(tmp_path):
                          ({"agent_topk": 2.5}, "of type int")):
         with pytest.raises(ValueError, match=message):
             TrainOptions(data=data, out=soft, config_overrides=bad)
+
+
+def test_train_only_updates_the_named_parameters_and_nothing_else(tmp_path):
+    data = tiny_dataset()
+    init = stage1_path(tiny_checkpoint())
+    out = tmp_path / "only.pt"
+    clearance = {"plan_clearance_score": True}
+    train(tiny_train_options(data, out, init=init, stage2_steps=2, config_overrides=clearance,
+                             trainable=("clearance", "planning.head.score")))
+    before, after = read_checkpoint(init)["model"], read_checkpoint(out)["model"]
+    changed = {k for k in before if not torch.equal(before[k], after[k])}
+    assert changed and all(k.startswith("planning.head.score") for k in changed)
+    # Frozen batch norms keep their running statistics.
+    assert not any("running_mean" in k for k in changed)
+    assert not any(k.startswith("clearance.") for k in before)
+    assert float(after["clearance.net.3.weight"].abs().sum()) > 0     # the new head did train
+    with pytest.raises(ValueError, match="matches no parameter"):
+        train(tiny_train_options(data, tmp_path / "bad.pt", init=init, stage2_steps=1, trainable=("nope",)))
+    with pytest.raises(ValueError, match="no trainable parameter reaches the loss"):
+        train(tiny_train_options(data, tmp_path / "s1.pt", stage1_steps=1, stage2_steps=0,
+                                 trainable=("planning.head.score",)))

@@ -41,6 +41,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE", dest="overrides",
                         help="set a model-config field on top of --config (repeatable), e.g. "
                              "plan_score_loss=soft or plan_clearance_score=true (docs/training.md)")
+    parser.add_argument("--train-only", action="append", default=[], metavar="PREFIX", dest="trainable",
+                        help="train only parameters whose names start with PREFIX (repeatable; e.g. "
+                             "clearance); the rest of the model stays frozen")
     parser.add_argument("--checkpoint-every", type=int, default=200, help="steps between resume checkpoints")
     parser.add_argument("--device", default="auto", help="auto (cuda when available), cpu, cuda[:N]")
     parser.add_argument("--threads", type=int, default=None, help="torch CPU threads")
@@ -83,7 +86,7 @@ def main(args: argparse.Namespace) -> int:
                             weight_decay=args.weight_decay, warmup_steps=args.warmup_steps,
                             grad_clip=args.grad_clip, plan_hard_gain=args.plan_hard_gain,
                             plan_hard_cap_m=args.plan_hard_cap, checkpoint_every=args.checkpoint_every,
-                            config_overrides=parse_overrides(args.overrides),
+                            config_overrides=parse_overrides(args.overrides), trainable=tuple(args.trainable),
                             device=args.device, num_threads=args.threads, time_limit_s=args.time_limit)
     except (ValidationError, ValueError) as exc:      # ValueError: a malformed --set
         print(f"bridgead train: invalid options: {exc}", file=sys.stderr)

@@ -220,6 +220,14 @@ ABLATIONS: dict[str, dict[str, object]] = {
 }
 
 
+# Fields in which a checkpoint may differ from the named configuration it is loaded as
+# (bridgead.adapter): the ablation switches and this testbed's planning options. They
+# change how the model computes, not its sizes; the checkpoint's own values are used.
+VARIANT_FIELDS = frozenset({field for change in ABLATIONS.values() for field in change}
+                           | {"plan_cruise_prior", "agent_topk", "plan_score_loss", "plan_score_temperature",
+                              "plan_clearance_score"})
+
+
 def get_config(name: str, **overrides: object) -> BridgeADConfig:
     """The named configuration ("cpu" | "paper"), with field overrides validated."""
     if name not in CONFIGS:

@@ -40,6 +40,8 @@ class TrainOptions(BaseModel):
     # BridgeADConfig fields set on top of the named configuration (`--set FIELD=VALUE`),
     # e.g. {"plan_score_loss": "soft"}; checked against the config when the run starts.
     config_overrides: dict[str, bool | int | float | str] = Field(default_factory=dict)
+    # Parameter-name prefixes to train (`--train-only`); empty: all. The rest stay frozen.
+    trainable: tuple[str, ...] = ()
     grad_clip: float = Field(10.0, gt=0, description="max global gradient norm")
     checkpoint_every: int = Field(200, ge=1, description="optimiser steps between resume checkpoints")
     max_nonfinite: int = Field(5, ge=1, description="consecutive non-finite steps before stopping")
@@ -97,6 +99,6 @@ class TrainOptions(BaseModel):
         """What must match for a saved state to be resumed by this run."""
         keep = ("config", "ablations", "init", "seed", "batch_size", "stage1_steps", "stage2_steps", "lr",
                 "weight_decay", "warmup_steps", "min_lr_ratio", "grad_clip", "checkpoint_every",
-                "plan_hard_gain", "plan_hard_cap_m", "config_overrides")
+                "plan_hard_gain", "plan_hard_cap_m", "config_overrides", "trainable")
         return {k: (str(v) if isinstance(v, Path) else list(v) if isinstance(v, tuple) else v)
                 for k, v in self.model_dump().items() if k in keep}

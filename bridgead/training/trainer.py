@@ -74,6 +74,27 @@ def build_model(config) -> torch.nn.Module:
     return BridgeAD(config)
 
 
+def freeze_all_but(model: torch.nn.Module, prefixes: tuple[str, ...]) -> int:
+    """Train only the parameters whose names start with one of `prefixes` (e.g.
+    "clearance", "planning.head.score"); the others are frozen and frozen batch norms
+    keep their running statistics (eval mode). Returns the number of trainable
+    parameters; ValueError when a prefix matches nothing."""
+    names = [name for name, _ in model.named_parameters()]
+    for prefix in prefixes:
+        if not any(name.startswith(prefix) for name in names):
+            tops = sorted({name.split(".")[0] for name in names})
+            raise ValueError(f"--train-only {prefix!r} matches no parameter; top-level modules: {tops}")
+    count = 0
+    for name, param in model.named_parameters():
+        param.requires_grad_(name.startswith(prefixes))
+        count += param.numel() if param.requires_grad else 0
+    for module in model.modules():
+        if isinstance(module, torch.nn.modules.batchnorm._BatchNorm) and not any(
+                p.requires_grad for p in module.parameters()):
+            module.eval()
+    return count
+
+
 def _load_weights(model: torch.nn.Module, state: dict, source: str) -> None:
     """Load matching weights (an ablated model may lack or add modules); fail if none match."""
     result = model.load_state_dict(state, strict=False)
@@ -189,7 +210,10 @@ class Trainer:
         if weights is not None:
             _load_weights(model, weights, "the previous stage" if opts.init is None else str(opts.init))
         model.train()
-        optimizer = torch.optim.AdamW(model.parameters(), lr=opts.lr, weight_decay=opts.weight_decay)
+        if opts.trainable:
+            freeze_all_but(model, opts.trainable)
+        optimizer = torch.optim.AdamW([p for p in model.parameters() if p.requires_grad], lr=opts.lr,
+                                      weight_decay=opts.weight_decay)
         sampler = StreamSampler(self.dataset.lengths, opts.batch_size, seed=opts.seed * 1000 + stage)
         total = opts.steps_of(stage)
         counters = {"skipped": 0, "consecutive": 0, "wall_s": 0.0, "first": {}}
@@ -274,6 +298,9 @@ class Trainer:
         out = model(**inputs)
         losses = model.loss(out, targets)
         total_loss = losses["total"]
+        if not total_loss.requires_grad:
+            raise ValueError(f"stage {stage}: no trainable parameter reaches the loss "
+                             f"(--train-only {list(opts.trainable)})")
         grad_norm = float("nan")
         if torch.isfinite(total_loss):
             total_loss.backward()
