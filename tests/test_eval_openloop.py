@@ -63,6 +63,22 @@ def test_planning_l2_is_also_split_by_hard_frames_against_the_cruising_baseline(
     assert none_hard["plan_frames_hard"] == 0 and np.isnan(none_hard["plan_l2_avg_hard"])
 
 
+def test_oracle_mode_l2_is_the_best_commanded_mode_in_hindsight():
+    cruise = _frame()
+    stop = np.stack([np.minimum(np.arange(1, T_PLAN + 1) * 5.0, 6.0), np.zeros(T_PLAN)], axis=1)
+    brake = _frame(ego_future=stop)
+    # Two modes, cruising and stopping; the planner picks cruising both times.
+    modes = np.stack([cruise.ego_future, stop])
+    m = planning_metrics([cruise, brake], [cruise.ego_future, cruise.ego_future], [modes, modes])
+    assert m["plan_l2_avg_oracle"] == 0.0 and m["plan_l2_avg_hard_oracle"] == 0.0   # the scores lose it all
+    assert m["plan_l2_avg_hard"] > 1.0
+    # Modes that never stop: the oracle is no better than the plan (the shapes lose it).
+    late = np.stack([cruise.ego_future, cruise.ego_future + [0.0, 0.5]])
+    m = planning_metrics([brake], [cruise.ego_future], [late])
+    assert m["plan_l2_avg_hard_oracle"] == pytest.approx(m["plan_l2_avg_hard"])
+    assert "plan_l2_avg_oracle" not in planning_metrics([brake], [stop])
+
+
 def test_collision_rate_uses_boxes_at_the_same_future_time():
     car = np.array([[21.0, 0.0, 0.8, 4.6, 1.9, 1.6, 0.0, 0.0, 0.0]])   # stopped 21 m ahead
     f = _frame(car)
@@ -155,7 +171,7 @@ def test_eval_openloop_command_reports_every_metric_on_generated_data(capsys):
     result = json.loads(capsys.readouterr().out)
     for key in ("plan_l2_1s", "plan_l2_2s", "plan_l2_3s", "plan_l2_avg", "plan_collision_1s",
                 "plan_collision_3s", "det_map", "det_nds", "track_amota", "track_amotp", "track_ids",
-                "motion_min_ade", "motion_epa", "map_map"):
+                "motion_min_ade", "motion_epa", "map_map", "plan_l2_avg_oracle", "plan_l2_avg_hard_oracle"):
         assert key in result
     assert result["frames"] >= 10
     assert all(np.isfinite(result[k]) for k in ("plan_l2_avg", "plan_collision_avg", "det_nds"))

@@ -66,7 +66,7 @@ def evaluate(checkpoint: Path, data: Path, device: str = "cpu", max_scenes: int 
     cfg = model.config
     dataset = SceneDataset(data)
     n_scenes = len(dataset) if max_scenes is None else min(max_scenes, len(dataset))
-    frames_all, plans = [], []
+    frames_all, plans, modes = [], [], []
     det_gt, det_pred, trk_scenes = [], [], []
     mot_pred, mot_traj = [], []
     map_pred = []
@@ -86,6 +86,8 @@ def evaluate(checkpoint: Path, data: Path, device: str = "cpu", max_scenes: int 
                 out = model(**inputs)
                 frames_all.append(frame)
                 plans.append(out["plan"][0].detach().cpu().numpy().astype(np.float64))
+                group = int(out["command"][0]) * cfg.plan_modes
+                modes.append(out["plan_modes"][0, group:group + cfg.plan_modes].cpu().numpy().astype(float))
                 gt = _gt_boxes(frame)
                 det_gt.append(gt)
                 det_pred.append(_pred_boxes(out, tracked_only=False))
@@ -103,7 +105,7 @@ def evaluate(checkpoint: Path, data: Path, device: str = "cpu", max_scenes: int 
                     "frames": len(frames_all), "inference_s": infer_s,
                     "checkpoint_meta": {k: meta.get(k) for k in ("stage", "step", "steps", "ablations",
                                                                  "partial")}}
-    result.update(planning_metrics(frames_all, plans))
+    result.update(planning_metrics(frames_all, plans, modes))
     result.update(detection_metrics(det_gt, det_pred))
     result.update(tracking_metrics(trk_scenes))
     valid = [np.asarray(f.gt_future_valid, bool) for f in frames_all]

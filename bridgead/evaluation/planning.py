@@ -112,7 +112,19 @@ def _aggregate(errors: list[FrameErrors]) -> dict[str, float]:
     return out
 
 
-def planning_metrics(frames: list[KeyFrame], plans: list[np.ndarray]) -> dict[str, float]:
+def oracle_mode(frame: KeyFrame, modes: np.ndarray) -> np.ndarray:
+    """The mode (T, 2) of `modes` (M, T, 2) nearest the expert's future in hindsight (least
+    mean distance over the valid waypoints; the first mode when none is valid)."""
+    modes = np.asarray(modes, np.float64)
+    valid = np.asarray(frame.ego_future_valid, bool)
+    if not valid.any():
+        return modes[0]
+    dist = np.linalg.norm(modes[:, valid] - frame.ego_future[valid], axis=-1).mean(axis=-1)   # (M,)
+    return modes[int(np.argmin(dist))]
+
+
+def planning_metrics(frames: list[KeyFrame], plans: list[np.ndarray],
+                     modes: list[np.ndarray] | None = None) -> dict[str, float]:
     """L2 (m) and collision rate at 1/2/3 s and averaged, over frames with full ego futures.
 
     Also, because a model that only keeps its speed scores well on mostly-cruising data:
@@ -120,6 +132,10 @@ def planning_metrics(frames: list[KeyFrame], plans: list[np.ndarray]) -> dict[st
     ego status alone predicts; bridgead.data.cruise), and `plan_l2_avg_hard` /
     `cruise_l2_avg_hard` / `plan_collision_avg_hard` on the frames where the expert
     departs from cruising by more than HARD_FRAME_M (`plan_frames_hard` of them).
+    With `modes` (per frame the commanded planning modes, (M, T, 2)): `plan_l2_avg_oracle`
+    and `plan_l2_avg_hard_oracle`, the L2 of the best mode in hindsight (oracle_mode).
+    The gap between the plan's L2 and the oracle's is what the mode scores lose; the
+    oracle's own L2 is what the modes' shapes lose.
     """
     model = [_frame_errors(f, p) for f, p in zip(frames, plans, strict=True)]
     cruise = [_frame_errors(f, cruise_extrapolation(f.speed, len(f.ego_future)), with_collisions=False)
@@ -132,4 +148,9 @@ def planning_metrics(frames: list[KeyFrame], plans: list[np.ndarray]) -> dict[st
     out["plan_collision_avg_hard"] = sub["plan_collision_avg"]
     out["plan_frames_hard"] = sub["plan_frames"]
     out["cruise_l2_avg_hard"] = _aggregate([cruise[i] for i in hard])["plan_l2_avg"]
+    if modes is not None:
+        oracle = [_frame_errors(f, oracle_mode(f, m), with_collisions=False)
+                  for f, m in zip(frames, modes, strict=True)]
+        out["plan_l2_avg_oracle"] = _aggregate(oracle)["plan_l2_avg"]
+        out["plan_l2_avg_hard_oracle"] = _aggregate([oracle[i] for i in hard])["plan_l2_avg"]
     return out

@@ -17,7 +17,7 @@ from torch import nn
 from bridgead.interface import PLAN_DT
 from bridgead.model import geometry as geo
 from bridgead.model.backbone import ImageEncoder, load_torchvision_resnet
-from bridgead.model.clearance import ClearanceScore
+from bridgead.model.clearance import ClearanceBrake, ClearanceScore, mode_occupancy
 from bridgead.model.config import BridgeADConfig
 from bridgead.model.detection import DetectionDecoder
 from bridgead.model.instance_bank import InstanceBank
@@ -85,6 +85,7 @@ class BridgeAD(nn.Module):
                                          for _ in range(config.num_interaction_layers))
         self.motion = MotionModule(config)
         self.planning = PlanningModule(config)
+        self.brake = ClearanceBrake(config.t_plan, config.embed_dims) if config.plan_clearance_brake else None
         self.clearance = (ClearanceScore(config.t_plan, config.embed_dims) if config.plan_clearance_score
                           else None)
         cached = min(config.t_mot, config.t_m2m + config.memory_frames)
@@ -168,10 +169,14 @@ class BridgeAD(nn.Module):
         self.memory.push(motion_q, motion_scores, track_ids, plan_q)
         if cfg.plan_cruise_prior:
             plan_modes = plan_modes + cruise_prior(ego_status.to(dev).float()[:, 0], cfg.t_plan)[:, None]
+        # this testbed's clearance-aware planning options (bridgead.model.clearance)
+        def occupancy() -> torch.Tensor:
+            return mode_occupancy(plan_modes, anchor[..., geo.X:geo.Y + 1], motion_offsets, motion_scores,
+                                  confidence.values, agent_valid)
+        if self.brake is not None:
+            plan_modes = self.brake(plan_modes, occupancy(), ego_status.to(dev).float()[:, 0])
         if self.clearance is not None:
-            plan_scores = plan_scores + self.clearance(plan_modes, anchor[..., geo.X:geo.Y + 1],
-                                                       motion_offsets, motion_scores, confidence.values,
-                                                       agent_valid)
+            plan_scores = plan_scores + self.clearance(occupancy())
 
         # command-based selection among the planning modes
         group = command[:, None] * cfg.plan_modes + torch.arange(cfg.plan_modes, device=dev)   # (B, modes)

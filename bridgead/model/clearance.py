@@ -52,6 +52,50 @@ def agent_occupancy(ego_xy: torch.Tensor, agent_xy: torch.Tensor, weight: torch.
     return (weight[:, None, :, None, None] * kernel).sum(dim=2)
 
 
+def mode_occupancy(plan_modes: torch.Tensor, agent_xy: torch.Tensor, motion: torch.Tensor,
+                   motion_scores: torch.Tensor, confidence: torch.Tensor,
+                   agent_valid: torch.Tensor | None) -> torch.Tensor:
+    """The occupancy features (B, Mp, T, S) of every planning mode, from detached inputs:
+    plan_modes (B, Mp, T, 2) ego frame; agent_xy (B, N, 2) centres; motion (B, N, M, T_mot,
+    2) offsets from the centres (the most likely mode by motion_scores (B, N, M) is used);
+    confidence (B, N) in [0, 1]; agent_valid (B, N) bool or None (all)."""
+    t = plan_modes.shape[-2]
+    best = motion_scores.detach().argmax(dim=-1)                                         # (B, N)
+    idx = best[:, :, None, None, None].expand(-1, -1, 1, t, 2)
+    path = motion.detach()[..., :t, :].gather(2, idx).squeeze(2)                         # (B, N, T, 2)
+    future = agent_xy.detach()[:, :, None] + path
+    weight = confidence.detach()
+    if agent_valid is not None:
+        weight = weight * agent_valid.to(weight.dtype)
+    return agent_occupancy(footprint_centres(plan_modes.detach()), future, weight)
+
+
+class ClearanceBrake(nn.Module):
+    """Learned braking along each planning mode: per-step factors f_t in (0, 1] scale the
+    mode's step displacements (direction kept, progress shortened; f = 0 from some step
+    on is a stop), predicted from the mode's occupancy features and the ego speed. The
+    factors start at about 1 (f = exp(-softplus(z)), z's bias at -6 with zero weights),
+    so adding the module to a trained model changes its plans by under 0.3 %."""
+
+    Z_START = -6.0
+
+    def __init__(self, t_plan: int, hidden: int) -> None:
+        super().__init__()
+        self.net = mlp(t_plan * len(SCALES_M) + 1, hidden, t_plan)
+        nn.init.zeros_(self.net[-1].weight)
+        nn.init.constant_(self.net[-1].bias, self.Z_START)
+
+    def forward(self, plan_modes: torch.Tensor, occupancy: torch.Tensor, speed: torch.Tensor) -> torch.Tensor:
+        """plan_modes (B, Mp, T, 2), occupancy (B, Mp, T, S), speed (B,) m/s -> braked
+        modes (B, Mp, T, 2)."""
+        b, mp = plan_modes.shape[:2]
+        speed_feature = (speed.detach() / 10.0)[:, None, None].expand(b, mp, 1)
+        z = self.net(torch.cat([occupancy.flatten(start_dim=-2), speed_feature], dim=-1))   # (B, Mp, T)
+        factor = torch.exp(-nn.functional.softplus(z))
+        steps = torch.diff(plan_modes, dim=-2, prepend=torch.zeros_like(plan_modes[..., :1, :]))
+        return torch.cumsum(factor[..., None] * steps, dim=-2)
+
+
 class ClearanceScore(nn.Module):
     """Planning-mode score offsets (B, Mp) from the occupancy features; starts at zero
     (the last layer is zero-initialised), so adding it to a trained model changes nothing
@@ -59,24 +103,10 @@ class ClearanceScore(nn.Module):
 
     def __init__(self, t_plan: int, hidden: int) -> None:
         super().__init__()
-        self.t_plan = t_plan
         self.net = mlp(t_plan * len(SCALES_M), hidden, 1)
         nn.init.zeros_(self.net[-1].weight)
         nn.init.zeros_(self.net[-1].bias)
 
-    def forward(self, plan_modes: torch.Tensor, agent_xy: torch.Tensor, motion: torch.Tensor,
-                motion_scores: torch.Tensor, confidence: torch.Tensor,
-                agent_valid: torch.Tensor | None) -> torch.Tensor:
-        """plan_modes (B, Mp, T, 2) ego frame; agent_xy (B, N, 2) centres; motion (B, N, M,
-        T_mot, 2) offsets from the centres; motion_scores (B, N, M); confidence (B, N) in
-        [0, 1]; agent_valid (B, N) bool or None (all). Inputs are detached here."""
-        t = self.t_plan
-        best = motion_scores.detach().argmax(dim=-1)                                     # (B, N)
-        offsets = motion.detach()[..., :t, :]
-        idx = best[:, :, None, None, None].expand(-1, -1, 1, t, 2)
-        future = agent_xy.detach()[:, :, None] + offsets.gather(2, idx).squeeze(2)       # (B, N, T, 2)
-        weight = confidence.detach()
-        if agent_valid is not None:
-            weight = weight * agent_valid.to(weight.dtype)
-        occupancy = agent_occupancy(footprint_centres(plan_modes.detach()), future, weight)  # (B, Mp, T, S)
-        return self.net(occupancy.flatten(start_dim=-2)).squeeze(-1)                     # (B, Mp)
+    def forward(self, occupancy: torch.Tensor) -> torch.Tensor:
+        """occupancy (B, Mp, T, S) from mode_occupancy -> score offsets (B, Mp)."""
+        return self.net(occupancy.flatten(start_dim=-2)).squeeze(-1)

@@ -59,6 +59,9 @@ class BridgeADConfig:
     # Add a learned score term from each planning mode's clearance to the detected agents'
     # predicted motion (bridgead.model.clearance): this testbed's addition, not the paper's.
     plan_clearance_score: bool = False
+    # Learned braking along each planning mode from its clearance to the detected agents
+    # (bridgead.model.clearance.ClearanceBrake): this testbed's addition, not the paper's.
+    plan_clearance_brake: bool = False
     plan_score_temperature: float = 0.5
     # --- image encoder ---
     backbone_block: str = "bottleneck"       # "basic" (ResNet-18/34 style) or "bottleneck" (ResNet-50 style)
@@ -225,7 +228,7 @@ ABLATIONS: dict[str, dict[str, object]] = {
 # change how the model computes, not its sizes; the checkpoint's own values are used.
 VARIANT_FIELDS = frozenset({field for change in ABLATIONS.values() for field in change}
                            | {"plan_cruise_prior", "agent_topk", "plan_score_loss", "plan_score_temperature",
-                              "plan_clearance_score"})
+                              "plan_clearance_score", "plan_clearance_brake"})
 
 
 def get_config(name: str, **overrides: object) -> BridgeADConfig:
