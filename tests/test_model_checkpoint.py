@@ -57,6 +57,19 @@ def test_adapter_runs_an_ablation_checkpoint_under_its_base_config_name(tmp_path
         BridgeADPlanner(checkpoint=path, config="cpu", ablation="no_hismot")
 
 
+def test_adapter_runs_a_checkpoint_with_other_planning_options_under_the_cpu_name(tmp_path):
+    cfg = get_config("cpu").replace(plan_clearance_brake=True, plan_score_loss="soft", agent_topk=5)
+    path = save_checkpoint(tmp_path / "variant.pt", BridgeAD(cfg), {})
+    planner = BridgeADPlanner(checkpoint=path, config="cpu")
+    assert planner.config.plan_clearance_brake and planner.config.agent_topk == 5
+    assert planner.model.brake is not None
+    with pytest.raises(ValueError, match="plan_clearance_brake: expected False"):
+        BridgeADPlanner(checkpoint=path, config=get_config("cpu"))       # a config object must match
+    sized = save_checkpoint(tmp_path / "sized.pt", BridgeAD(cfg.replace(plan_modes=4)), {})
+    with pytest.raises(ValueError, match="plan_modes"):
+        BridgeADPlanner(checkpoint=sized, config="cpu")                  # sizes must match
+
+
 def test_tampered_or_foreign_files_are_rejected(saved, tmp_path):
     model, path = saved
     raw = torch.load(path, weights_only=True)
