@@ -45,7 +45,7 @@ def test_agent_occupancy_is_the_confidence_weighted_kernel_sum():
 
 def _scene(b: int = 1, n: int = 3, m: int = 2):
     """A car stopped 12 m ahead (agent 0) and two far-away agents; mode 0 drives through
-    the car at 10 m/s, mode 1 stops 5 m short of it."""
+    the car at 10 m/s, mode 1 stops 5 m short of it. The plan requires grad."""
     through = torch.stack([torch.arange(1, T + 1, dtype=torch.float32) * 5.0, torch.zeros(T)], dim=-1)
     stop = torch.stack([torch.tensor([4.0, 6.0, 6.5, 6.5, 6.5, 6.5]), torch.zeros(T)], dim=-1)
     plan = torch.stack([through, stop])[None].repeat(b, 1, 1, 1)                      # (B, 2, T, 2)
@@ -53,6 +53,7 @@ def _scene(b: int = 1, n: int = 3, m: int = 2):
     motion = torch.zeros(b, n, m, 12, 2)
     scores = torch.zeros(b, n, m)
     confidence = torch.tensor([[0.9, 0.8, 0.7]]).repeat(b, 1)
+    plan.requires_grad_(True)
     return plan, xy, motion, scores, confidence
 
 
@@ -60,7 +61,6 @@ def test_clearance_score_starts_at_zero_and_learns_from_detached_geometry():
     torch.manual_seed(0)
     head = ClearanceScore(T, 16)
     plan, xy, motion, scores, confidence = _scene()
-    plan.requires_grad_(True)
     occupancy = mode_occupancy(plan, xy, motion, scores, confidence, None)
     assert occupancy.shape == (1, 2, T, len(SCALES_M)) and not occupancy.requires_grad   # detached
     touching = occupancy[0, :, :, 0].max(dim=-1).values                      # smallest scale, closest step
@@ -85,7 +85,6 @@ def test_clearance_brake_starts_near_identity_and_shortens_progress_along_the_mo
     torch.manual_seed(0)
     brake = ClearanceBrake(T, 16)
     plan, xy, motion, scores, confidence = _scene()
-    plan.requires_grad_(True)
     occupancy = mode_occupancy(plan, xy, motion, scores, confidence, None)
     speed = torch.tensor([10.0])
     start = brake(plan, occupancy, speed)
