@@ -56,13 +56,13 @@ class BridgeADConfig:
     # Hydra-MDP (Li et al. 2024); near-identical modes share the target instead of all
     # but one being pushed down as negatives. This testbed's choice, not the paper's.
     plan_score_loss: str = "focal"
+    plan_score_temperature: float = 0.5
     # Add a learned score term from each planning mode's clearance to the detected agents'
     # predicted motion (bridgead.model.clearance): this testbed's addition, not the paper's.
     plan_clearance_score: bool = False
     # Learned braking along each planning mode from its clearance to the detected agents
     # (bridgead.model.clearance.ClearanceBrake): this testbed's addition, not the paper's.
     plan_clearance_brake: bool = False
-    plan_score_temperature: float = 0.5
     # --- image encoder ---
     backbone_block: str = "bottleneck"       # "basic" (ResNet-18/34 style) or "bottleneck" (ResNet-50 style)
     backbone_layers: tuple[int, ...] = (3, 4, 6, 3)

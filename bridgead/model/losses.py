@@ -146,14 +146,15 @@ class BridgeADLoss:
         winner, or with `soft_temperature` (m) softmax cross-entropy against
         softmax(-mean waypoint distance / temperature)."""
         v = valid[:, None, :, None].to(pred.dtype)
-        err = ((pred - target[:, None]).abs() * v).sum(dim=(-1, -2))                     # (A, M)
+        diff = pred - target[:, None]                                                    # (A, M, T, 2)
+        err = (diff.abs() * v).sum(dim=(-1, -2))                                         # (A, M)
         winner = err.detach().argmin(dim=-1)                                             # (A,)
         steps = valid.sum(dim=-1).clamp(min=1).to(pred.dtype)
         reg = err.gather(1, winner[:, None]).squeeze(1) / steps                          # (A,)
         if soft_temperature is None:
             cls = focal_loss(scores, F.one_hot(winner, scores.shape[-1]).to(scores.dtype), dim=-1)  # (A,)
         else:
-            dist = ((pred - target[:, None]).detach().norm(dim=-1) * v[..., 0]).sum(-1) / steps[:, None]
+            dist = (diff.detach().norm(dim=-1) * v[..., 0]).sum(-1) / steps[:, None]
             soft = torch.softmax(-dist / soft_temperature, dim=-1)                       # (A, M)
             cls = -(soft * torch.log_softmax(scores, dim=-1)).sum(dim=-1)                # (A,)
         if weight is not None:

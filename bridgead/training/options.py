@@ -71,10 +71,8 @@ class TrainOptions(BaseModel):
             if key not in settable:
                 raise ValueError(f"config field {key!r} cannot be set; settable: {settable}")
             want = type(defaults[key])
-            ok = (isinstance(value, bool) if want is bool else
-                  isinstance(value, (int, float)) and not isinstance(value, bool) if want is float else
-                  isinstance(value, want) and not isinstance(value, bool))
-            if not ok:
+            # Exact types (a bool is not an int here); an integer is accepted for a float.
+            if not (type(value) is want or (want is float and type(value) is int)):
                 raise ValueError(f"config field {key!r} takes a value of type {want.__name__}, not {value!r}")
         if self.config_overrides:
             get_config(self.config, **self.config_overrides)     # raises ValueError naming the problem
