@@ -173,3 +173,55 @@ def test_late_reaction_datasets_hold_only_threat_scenes_and_are_not_mixed_with_p
     del manifest["late_reaction"]
     (out / "dataset.json").write_text(json.dumps(manifest))
     generate(GenerateOptions(out=out, scenes=1, seed=5, max_duration_s=2.0, progress=False))
+
+
+def test_learner_driving_lets_the_checkpoint_drive_and_labels_with_the_experts_plans():
+    from bridgead.adapter import DEFAULT_CHECKPOINT
+    from campaigns.datagen.record import LateReaction, LearnerDriving, record_scene
+
+    scene = _stopped_car_scene(duration=3.0)
+    dagger = record_scene(scene, learner=LearnerDriving(str(DEFAULT_CHECKPOINT)))
+    expert = record_scene(scene, late=LateReaction(headway_s=100.0))      # the full expert from t = 0
+    assert all(f.ego_future_valid.all() for f in dagger.frames)
+    # The first state is the same, so is the expert's label for it ...
+    assert np.allclose(dagger.frames[0].ego_future, expert.frames[0].ego_future, atol=1e-5)
+    # ... but from then on the learner drove (the shipped model keeps its lane towards the
+    # car 40 m ahead; the expert changes lanes at once), and the labels are the expert's
+    # plans from the learner's states, not the learner's own future.
+    assert abs(dagger.frames[-1].ego2world[1, 3]) < 0.5 < 1.5 < abs(expert.frames[-1].ego2world[1, 3])
+    assert abs(dagger.frames[0].ego_future[-1, 1]) > 3.0
+    f0, f1 = dagger.frames[0], dagger.frames[1]
+    driven = (np.linalg.inv(f0.ego2world) @ f1.ego2world)[:2, 3]
+    assert not np.allclose(f0.ego_future[0], driven, atol=0.05)
+    # No 3 s run-out past the last key frame (the labels need no driven future): the run
+    # ends at the next plan time at the latest (here the learner hit the car before it).
+    assert len(dagger.frames) == 7 and dagger.sim_time <= 3.0 + 0.5 + 1e-6
+    with pytest.raises(ValueError, match="not both"):
+        record_scene(scene, late=LateReaction(1.0), learner=LearnerDriving(str(DEFAULT_CHECKPOINT)))
+
+
+def test_learner_datasets_are_tied_to_their_checkpoint_and_bad_learners_are_refused(tmp_path):
+    from bridgead.adapter import DEFAULT_CHECKPOINT
+    from campaigns.datagen.generate import GenerateOptions, generate
+
+    def opts(out, **kw):
+        return GenerateOptions(out=out, scenes=1, seed=5, max_duration_s=1.0, progress=False, **kw)
+
+    with pytest.raises(ValueError, match="is not a file"):
+        generate(opts(tmp_path / "a", learner=tmp_path / "missing.pt"))
+    assert not (tmp_path / "a").exists()
+    junk = tmp_path / "junk.pt"
+    junk.write_bytes(b"not a checkpoint")
+    with pytest.raises(ValueError, match="cannot drive"):
+        generate(opts(tmp_path / "b", learner=junk))
+    with pytest.raises(ValueError, match="choose one"):
+        generate(opts(tmp_path / "c", learner=DEFAULT_CHECKPOINT, late_reaction=True))
+    out = tmp_path / "dagger"
+    assert generate(opts(out, learner=DEFAULT_CHECKPOINT))["errors"] == 0
+    (_, meta), = list_shards(out)
+    assert meta["scene"]["ego_future"] == "expert plan" and meta["scene"]["family"] != "none"
+    # Another checkpoint (another digest) into the same directory is refused.
+    other = tmp_path / "other.pt"
+    other.write_bytes(DEFAULT_CHECKPOINT.read_bytes() + b"\0")
+    with pytest.raises(ValueError, match="use another --out"):
+        generate(opts(out, learner=other))

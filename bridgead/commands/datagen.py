@@ -44,6 +44,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="threat scenes where the expert reacts late (when the threat is 1-3 s "
                              "away), labelled with its plans: recovery data for closed loop "
                              "(docs/training.md); use its own --out")
+    parser.add_argument("--learner", type=Path, default=None, metavar="CKPT",
+                        help="DAgger data: this BridgeAD checkpoint drives threat scenes, every key "
+                             "frame is labelled with the expert's plan (docs/training.md); use its "
+                             "own --out")
     parser.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
 
 
@@ -65,7 +69,8 @@ def main(args: argparse.Namespace) -> int:
         opts = GenerateOptions(out=args.out, scenes=args.scenes, seed=args.seed, workers=args.workers,
                                render_size=args.render_size, store_size=args.store_size,
                                jpeg_quality=args.jpeg_quality, max_duration_s=args.max_duration,
-                               speed_range=(lo, hi), late_reaction=args.late_reaction)
+                               speed_range=(lo, hi), late_reaction=args.late_reaction,
+                               learner=args.learner)
         summary = generate(opts)
     except ValueError as exc:
         print(f"bridgead datagen: {exc}", file=sys.stderr)

@@ -36,9 +36,13 @@ class GenerateOptions:
     # Late-reaction scenes (campaigns.datagen.record.LateReaction): threats only, the expert
     # takes over when a target is LATE_HEADWAY_S away; labels are its plans.
     late_reaction: bool = False
+    # Learner-driven scenes (campaigns.datagen.record.LearnerDriving, DAgger): threats only,
+    # this BridgeAD checkpoint drives; labels are the expert's plans.
+    learner: Path | None = None
 
     def manifest(self) -> dict:
-        return {"seed": self.seed, "max_duration_s": self.max_duration_s,
+        return {"learner": None if self.learner is None else _file_digest(self.learner),
+                "seed": self.seed, "max_duration_s": self.max_duration_s,
                 "speed_range": [float(v) for v in self.speed_range],
                 "render_size": list(self.render_size), "store_size": list(self.store_size),
                 "jpeg_quality": self.jpeg_quality, "late_reaction": self.late_reaction,
@@ -47,13 +51,22 @@ class GenerateOptions:
 
 LATE_HEADWAY_S = (1.0, 3.0)    # s, uniform: when the expert takes over in a late-reaction scene
 # Manifest keys added after the first datasets were written, with the value they implied.
-_MANIFEST_DEFAULTS = {"late_reaction": False}
+_MANIFEST_DEFAULTS = {"late_reaction": False, "learner": None}
+
+
+def _file_digest(path: Path) -> str:
+    """SHA-256 of a file (a learner checkpoint: a dataset is tied to the model that drove it)."""
+    import hashlib
+
+    if not Path(path).is_file():
+        raise ValueError(f"--learner {path} is not a file")
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 def _check_manifest(opts: GenerateOptions) -> None:
+    want = opts.manifest()
     opts.out.mkdir(parents=True, exist_ok=True)
     path = opts.out / "dataset.json"
-    want = opts.manifest()
     if path.exists():
         have = json.loads(path.read_text())
         have_cmp = {k: have.get(k, _MANIFEST_DEFAULTS.get(k)) for k in want}
@@ -65,6 +78,19 @@ def _check_manifest(opts: GenerateOptions) -> None:
     tmp = path.with_name(f".dataset.json.tmp-{os.getpid()}")
     tmp.write_text(json.dumps(want, indent=1))
     os.replace(tmp, path)
+
+
+def _check_learner(checkpoint: Path) -> None:
+    """Load the learner once here, so that a checkpoint the adapter refuses is one clear
+    error before any scene starts, not one per scene."""
+    from bridgead.adapter import BridgeADPlanner
+
+    if not Path(checkpoint).is_file():
+        raise ValueError(f"--learner {checkpoint} is not a file")
+    try:
+        BridgeADPlanner(checkpoint=checkpoint)
+    except (ValueError, RuntimeError, KeyError) as exc:
+        raise ValueError(f"--learner {checkpoint} cannot drive: {exc}") from None
 
 
 def missing_scenes(out: Path, scenes: int) -> list[int]:
@@ -92,11 +118,12 @@ def generate_one(index: int, opts: GenerateOptions) -> dict:
     """Sample, drive and write scene `index`; returns its summary (frames, family, ...)."""
     import numpy as np
 
-    from campaigns.datagen.record import LateReaction, RecordOptions, record_scene
+    from campaigns.datagen.record import LateReaction, LearnerDriving, RecordOptions, record_scene
     from campaigns.datagen.scenes import clip_to_world, sample_scene
 
     t0 = time.perf_counter()
-    scene = clip_to_world(sample_scene(index, opts.seed, opts.speed_range, threats_only=opts.late_reaction))
+    relabel = opts.late_reaction or opts.learner is not None
+    scene = clip_to_world(sample_scene(index, opts.seed, opts.speed_range, threats_only=relabel))
     if opts.max_duration_s is not None:
         scene.duration = min(scene.duration, opts.max_duration_s)
     late = None
@@ -104,12 +131,14 @@ def generate_one(index: int, opts: GenerateOptions) -> dict:
         headway = np.random.default_rng([opts.seed, index, 0x1A7E]).uniform(*LATE_HEADWAY_S)
         late = LateReaction(headway_s=float(headway))
     rec = record_scene(scene, RecordOptions(render_size=opts.render_size, store_size=opts.store_size,
-                                            jpeg_quality=opts.jpeg_quality), late=late)
+                                            jpeg_quality=opts.jpeg_quality), late=late,
+                       learner=None if opts.learner is None else LearnerDriving(str(opts.learner)))
     info = {**scene.to_json(), "collided": rec.collided, "collision_time": rec.collision_time,
             "frames": len(rec.frames), "wall_s": time.perf_counter() - t0,
             "late_reaction": None if late is None else {"headway_s": late.headway_s,
                                                         "takeover_time": rec.takeover_time},
-            "ego_future": "expert plan" if late is not None else "driven"}
+            "learner": None if opts.learner is None else str(opts.learner),
+            "ego_future": "expert plan" if relabel else "driven"}
     write_scene(opts.out, index, rec.frames, info)
     return {"index": index, "frames": len(rec.frames), "family": scene.family, "world": scene.world,
             "route": scene.route, "collided": rec.collided, "wall_s": info["wall_s"]}
@@ -131,6 +160,10 @@ def generate(opts: GenerateOptions) -> dict:
         raise ValueError(f"--scenes must be >= 1, got {opts.scenes}")
     if opts.workers < 1:
         raise ValueError(f"--workers must be >= 1, got {opts.workers}")
+    if opts.late_reaction and opts.learner is not None:
+        raise ValueError("--late-reaction and --learner are two kinds of dataset; choose one")
+    if opts.learner is not None:
+        _check_learner(opts.learner)
     _check_manifest(opts)
     todo = missing_scenes(opts.out, opts.scenes)
     done: list[dict] = []

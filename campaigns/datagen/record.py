@@ -17,6 +17,12 @@ within `headway_s` seconds at the closing speed (the gap from the ego's front bu
 plan at that frame (what to do from the state reached), so the data holds the close,
 late states a learned planner gets itself into in closed loop (DAgger's point, Ross et
 al. 2011) with the reaction they need; an expert alone never gets close to a threat.
+
+Learner driving (`LearnerDriving`): DAgger itself. A learned planner (a BridgeAD
+checkpoint) drives the whole scene, seeing the rendered cameras as in a campaign; every
+key frame is labelled with the full expert's plan from the state the learner reached.
+The scene ends at the learner's collision or after its last key frame (the labels need
+no driven future, so the 3 s run-out is skipped).
 """
 
 from __future__ import annotations
@@ -45,6 +51,11 @@ class RecordOptions:
 @dataclass(frozen=True)
 class LateReaction:
     headway_s: float               # s, the full expert takes over when a target is this close
+
+
+@dataclass(frozen=True)
+class LearnerDriving:
+    checkpoint: str                # the BridgeAD checkpoint that drives; the expert labels
 
 
 @dataclass
@@ -140,29 +151,35 @@ def _target_within(obs, headway_s: float) -> bool:
 
 
 def record_scene(scene: SceneSpec, options: RecordOptions = RecordOptions(),
-                 late: LateReaction | None = None) -> RecordedScene:
-    """Run the scene with the expert (late: see the module docstring) and return its key
-    frames (images JPEG-encoded)."""
+                 late: LateReaction | None = None, learner: LearnerDriving | None = None) -> RecordedScene:
+    """Run the scene with the expert (late, learner: see the module docstring; at most one)
+    and return its key frames (images JPEG-encoded)."""
     from campaigns.observation import build_observation
     from campaigns.planners import build_planner
     from controllers import build_tracker
     from controllers.interface import Actuation
     from worlds import build_world
 
+    if late is not None and learner is not None:
+        raise ValueError("a scene is recorded with late reaction or with a learner driving, not both")
+    relabel = late is not None or learner is not None      # labels: the expert's plans
     actors = [a.to_spec(actor_id=i + 1) for i, a in enumerate(scene.actors)]
     world = build_world(scene.world, route=scene.route, actors=actors, ego_speed=scene.ego_speed,
                         render_size=options.render_size)
     try:
         planner = build_planner("expert")
         blind = build_planner("expert") if late is not None else None
-        labels: list[np.ndarray] = []           # late reaction: the full expert's plan per frame
+        driver = (build_planner({"name": "bridgead", "checkpoint": learner.checkpoint})
+                  if learner is not None else None)
+        labels: list[np.ndarray] = []           # relabel: the full expert's plan per frame
         takeover_t = None
         tracker = build_tracker(options.controller)
         state = world.reset()
         tracker.reset(state)
         planner.reset()
-        if blind is not None:
-            blind.reset()
+        for other in (blind, driver):
+            if other is not None:
+                other.reset()
         dt = float(world.dt)
         ctrl_every = max(1, int(round(tracker.dt / dt)))
         plan_every = int(round(PLAN_DT / dt))
@@ -182,23 +199,27 @@ def record_scene(scene: SceneSpec, options: RecordOptions = RecordOptions(),
                     poses.append(np.asarray(obs.ego2world, np.float64))
                     if render:
                         frames.append(_key_frame(world, obs, t, options))
-                    if step == n_steps:
-                        break
+                    if step == n_steps or (driver is not None and not render):
+                        break                   # (a learner's labels need no driven future)
                     plan = planner.plan(obs)
                     plan.validate()
-                    if late is not None:
+                    if relabel:
                         labels.append(np.asarray(plan.trajectory, np.float32))
+                    if late is not None:
                         if takeover_t is None and _target_within(obs, late.headway_s):
                             takeover_t = t
                         if takeover_t is None:
                             plan = blind.plan(_without_targets(obs))
+                    elif driver is not None:
+                        plan = driver.plan(obs)
+                        plan.validate()
                     reference = _plan_to_reference(plan, obs.ego2world, t)
                 actuation = tracker.step(state, reference)
             state = world.step(actuation)
             if world.collision is not None:
                 collision_time = float(world.collision.time)
                 break
-        if late is None:
+        if not relabel:
             _fill_ego_futures(frames, poses)
         else:
             for frame, label in zip(frames, labels, strict=False):
