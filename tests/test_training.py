@@ -243,3 +243,43 @@ def test_train_only_updates_the_named_parameters_and_nothing_else(tmp_path):
     with pytest.raises(ValueError, match="no trainable parameter reaches the loss"):
         train(tiny_train_options(data, tmp_path / "s1.pt", stage1_steps=1, stage2_steps=0,
                                  trainable=("planning.head.score",)))
+
+
+def test_lr_scale_multiplies_the_learning_rate_of_the_named_parameters(tmp_path):
+    from bridgead.commands.train import parse_lr_scales
+    from bridgead.training import TrainOptions
+    from bridgead.training.trainer import build_model, param_groups
+
+    assert parse_lr_scales(["clearance=10", "planning.head.score=0.5"]) == {
+        "clearance": 10.0, "planning.head.score": 0.5}
+    for bad in ("clearance", "=3", "clearance=fast"):
+        with pytest.raises(ValueError, match="PREFIX=FACTOR"):
+            parse_lr_scales([bad])
+    data = tiny_dataset()
+    for bad in ({"clearance": 0.0}, {"clearance": -1.0}, {"": 2.0}):
+        with pytest.raises(ValueError, match="lr-scale"):
+            TrainOptions(data=data, out=tmp_path / "x.pt", lr_scales=bad)
+    from bridgead.model.config import get_config
+    model = build_model(get_config("cpu"))
+    groups = param_groups(model, {"planning.head.score": 10.0})
+    assert sorted(g["lr_scale"] for g in groups) == [1.0, 10.0]
+    assert sum(len(g["params"]) for g in groups) == len(list(model.parameters()))
+    with pytest.raises(ValueError, match="matches no trainable parameter"):
+        param_groups(model, {"nope": 2.0})
+    # One AdamW step moves a parameter by about lr (times its sign): ten times as far at 10x.
+    init = stage1_path(tiny_checkpoint())
+    moved = {}
+    for factor in (1.0, 10.0):
+        out = tmp_path / f"x{factor}.pt"
+        train(tiny_train_options(data, out, init=init, stage2_steps=1,
+                                 lr_scales={"planning.head.score": factor}))
+        before, after = read_checkpoint(init)["model"], read_checkpoint(out)["model"]
+        moved[factor] = {k: float((after[k] - before[k]).abs().max()) for k in before
+                         if k.startswith(("planning.head.score", "planning.head.step"))}
+    score = [k for k in moved[1.0] if k.startswith("planning.head.score")]
+    other = [k for k in moved[1.0] if k.startswith("planning.head.step")]
+    assert score and other
+    for k in score:
+        assert 5.0 < moved[10.0][k] / moved[1.0][k] < 15.0
+    for k in other:
+        assert moved[10.0][k] == pytest.approx(moved[1.0][k], rel=1e-3, abs=1e-9)

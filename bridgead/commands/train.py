@@ -44,6 +44,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--train-only", action="append", default=[], metavar="PREFIX", dest="trainable",
                         help="train only parameters whose names start with PREFIX (repeatable; e.g. "
                              "clearance); the rest of the model stays frozen")
+    parser.add_argument("--lr-scale", action="append", default=[], metavar="PREFIX=FACTOR", dest="lr_scales",
+                        help="learning rate x FACTOR for parameters whose names start with PREFIX "
+                             "(repeatable; e.g. clearance=10 for a zero-started head)")
     parser.add_argument("--checkpoint-every", type=int, default=200, help="steps between resume checkpoints")
     parser.add_argument("--device", default="auto", help="auto (cuda when available), cpu, cuda[:N]")
     parser.add_argument("--threads", type=int, default=None, help="torch CPU threads")
@@ -74,6 +77,21 @@ def parse_overrides(items: list[str]) -> dict[str, bool | int | float | str]:
     return out
 
 
+def parse_lr_scales(items: list[str]) -> dict[str, float]:
+    """["clearance=10"] -> {"clearance": 10.0}."""
+    out: dict[str, float] = {}
+    for item in items:
+        prefix, sep, text = item.partition("=")
+        try:
+            factor = float(text)
+        except ValueError:
+            factor = None
+        if not sep or not prefix.strip() or factor is None:
+            raise ValueError(f"--lr-scale {item!r} is not PREFIX=FACTOR (FACTOR a number)")
+        out[prefix.strip()] = factor
+    return out
+
+
 def main(args: argparse.Namespace) -> int:
     from pydantic import ValidationError
 
@@ -87,8 +105,9 @@ def main(args: argparse.Namespace) -> int:
                             grad_clip=args.grad_clip, plan_hard_gain=args.plan_hard_gain,
                             plan_hard_cap_m=args.plan_hard_cap, checkpoint_every=args.checkpoint_every,
                             config_overrides=parse_overrides(args.overrides), trainable=tuple(args.trainable),
+                            lr_scales=parse_lr_scales(args.lr_scales),
                             device=args.device, num_threads=args.threads, time_limit_s=args.time_limit)
-    except (ValidationError, ValueError) as exc:      # ValueError: a malformed --set
+    except (ValidationError, ValueError) as exc:      # ValueError: a malformed --set / --lr-scale
         print(f"bridgead train: invalid options: {exc}", file=sys.stderr)
         return 2
     try:

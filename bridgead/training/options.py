@@ -42,6 +42,10 @@ class TrainOptions(BaseModel):
     config_overrides: dict[str, bool | int | float | str] = Field(default_factory=dict)
     # Parameter-name prefixes to train (`--train-only`); empty: all. The rest stay frozen.
     trainable: tuple[str, ...] = ()
+    # Learning-rate factors by parameter-name prefix (`--lr-scale PREFIX=FACTOR`), e.g.
+    # {"clearance": 10.0} for a zero-started head added to a trained model; the first
+    # matching prefix wins, the rest of the model trains at `lr`.
+    lr_scales: dict[str, float] = Field(default_factory=dict)
     grad_clip: float = Field(10.0, gt=0, description="max global gradient norm")
     checkpoint_every: int = Field(200, ge=1, description="optimiser steps between resume checkpoints")
     max_nonfinite: int = Field(5, ge=1, description="consecutive non-finite steps before stopping")
@@ -78,6 +82,16 @@ class TrainOptions(BaseModel):
             get_config(self.config, **self.config_overrides)     # raises ValueError naming the problem
         return self
 
+    @field_validator("lr_scales")
+    @classmethod
+    def _lr_scales(cls, value: dict[str, float]) -> dict[str, float]:
+        for prefix, factor in value.items():
+            if not prefix:
+                raise ValueError("an lr-scale prefix must not be empty")
+            if not (factor > 0 and factor < float("inf")):
+                raise ValueError(f"lr-scale factor for {prefix!r} must be a positive number, got {factor}")
+        return value
+
     @field_validator("device")
     @classmethod
     def _device(cls, value: str) -> str:
@@ -97,6 +111,6 @@ class TrainOptions(BaseModel):
         """What must match for a saved state to be resumed by this run."""
         keep = ("config", "ablations", "init", "seed", "batch_size", "stage1_steps", "stage2_steps", "lr",
                 "weight_decay", "warmup_steps", "min_lr_ratio", "grad_clip", "checkpoint_every",
-                "plan_hard_gain", "plan_hard_cap_m", "config_overrides", "trainable")
+                "plan_hard_gain", "plan_hard_cap_m", "config_overrides", "trainable", "lr_scales")
         return {k: (str(v) if isinstance(v, Path) else list(v) if isinstance(v, tuple) else v)
                 for k, v in self.model_dump().items() if k in keep}

@@ -95,6 +95,23 @@ def freeze_all_but(model: torch.nn.Module, prefixes: tuple[str, ...]) -> int:
     return count
 
 
+def param_groups(model: torch.nn.Module, lr_scales: dict[str, float]) -> list[dict]:
+    """The trainable parameters in AdamW groups by learning-rate factor (`lr_scale`): the
+    first prefix of `lr_scales` a name starts with sets its factor, 1 otherwise.
+    ValueError when a prefix matches no trainable parameter."""
+    named = [(name, p) for name, p in model.named_parameters() if p.requires_grad]
+    for prefix in lr_scales:
+        if not any(name.startswith(prefix) for name, _ in named):
+            tops = sorted({name.split(".")[0] for name, _ in named})
+            raise ValueError(f"--lr-scale {prefix!r} matches no trainable parameter; "
+                             f"top-level modules: {tops}")
+    groups: dict[float, list[torch.nn.Parameter]] = {}
+    for name, param in named:
+        scale = next((f for prefix, f in lr_scales.items() if name.startswith(prefix)), 1.0)
+        groups.setdefault(float(scale), []).append(param)
+    return [{"params": params, "lr_scale": scale} for scale, params in groups.items()]
+
+
 def _load_weights(model: torch.nn.Module, state: dict, source: str) -> None:
     """Load matching weights (an ablated model may lack or add modules); fail if none match."""
     result = model.load_state_dict(state, strict=False)
@@ -212,7 +229,7 @@ class Trainer:
         model.train()
         if opts.trainable:
             freeze_all_but(model, opts.trainable)
-        optimizer = torch.optim.AdamW([p for p in model.parameters() if p.requires_grad], lr=opts.lr,
+        optimizer = torch.optim.AdamW(param_groups(model, opts.lr_scales), lr=opts.lr,
                                       weight_decay=opts.weight_decay)
         sampler = StreamSampler(self.dataset.lengths, opts.batch_size, seed=opts.seed * 1000 + stage)
         total = opts.steps_of(stage)
@@ -293,7 +310,8 @@ class Trainer:
         if opts.plan_hard_gain > 0:
             targets["plan_weight"] = plan_loss_weights(frames, opts.plan_hard_gain, opts.plan_hard_cap_m)
         for group in optimizer.param_groups:
-            group["lr"] = opts.lr * lr_factor(step, total, opts.warmup_steps, opts.min_lr_ratio)
+            group["lr"] = group["lr_scale"] * opts.lr * lr_factor(step, total, opts.warmup_steps,
+                                                                 opts.min_lr_ratio)
         optimizer.zero_grad(set_to_none=True)
         out = model(**inputs)
         losses = model.loss(out, targets)
