@@ -2,6 +2,7 @@
 
 import math
 
+import pytest
 import torch
 from model_rig import model_inputs, one_torch_thread  # noqa: F401
 
@@ -32,14 +33,17 @@ def test_footprint_centres_sit_ahead_along_the_path_and_keep_the_heading_when_st
     assert torch.allclose(footprint_centres(still), torch.tensor([EGO_CENTRE_AHEAD_M, 0.0]).expand(T, 2))
 
 
-def test_agent_occupancy_is_the_confidence_weighted_kernel_sum():
+def test_agent_occupancy_is_the_largest_confidence_weighted_kernel():
     ego = torch.zeros(1, 1, T, 2)
     agents = torch.zeros(1, 2, T, 2)
     agents[0, 1] = torch.tensor([3.0, 4.0])                     # 5 m away at every step
     occ = agent_occupancy(ego, agents, torch.tensor([[0.5, 1.0]]))
     assert occ.shape == (1, 1, T, len(SCALES_M))
-    want = [0.5 + math.exp(-25.0 / (2 * s * s)) for s in SCALES_M]
+    want = [max(0.5, math.exp(-25.0 / (2 * s * s))) for s in SCALES_M]
     assert torch.allclose(occ[0, 0, 0], torch.tensor(want), atol=1e-6)
+    # Many weak detections do not add up to one confident one.
+    crowd = torch.zeros(1, 50, T, 2)
+    assert float(agent_occupancy(ego, crowd, torch.full((1, 50), 0.1)).max()) == pytest.approx(0.1)
     assert float(agent_occupancy(ego, agents, torch.zeros(1, 2)).abs().max()) == 0.0
 
 

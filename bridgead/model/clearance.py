@@ -6,7 +6,8 @@ are decoded from them afterwards), so the mode score cannot tell a mode that run
 a detected car from one that stops short of it. This module gives the score head that
 geometry explicitly: for every mode and plan step, a confidence-weighted occupancy of
 the detected agents (their most likely predicted mode) around the ego's footprint
-centre at several length scales; a small MLP maps it to a score offset. Everything it
+centre at several length scales (the nearest agent counts); a small MLP maps it to a
+score offset. Everything it
 reads is the model's own output, detached (no ground truth, no hand-set rule): what
 the occupancy means for the score is learned by imitation like the rest of the score.
 This testbed's addition, not the paper's; `BridgeADConfig.plan_clearance_score`.
@@ -44,12 +45,16 @@ def footprint_centres(waypoints: torch.Tensor) -> torch.Tensor:
 
 
 def agent_occupancy(ego_xy: torch.Tensor, agent_xy: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
-    """ego_xy (B, Mp, T, 2), agent_xy (B, N, T, 2), weight (B, N) -> (B, Mp, T, S):
-    sum over agents of weight * exp(-d^2 / (2 s^2)) for each scale s of SCALES_M."""
+    """ego_xy (B, Mp, T, 2), agent_xy (B, N, T, 2), weight (B, N) -> (B, Mp, T, S): the
+    largest over agents of weight * exp(-d^2 / (2 s^2)) for each scale s of SCALES_M.
+
+    The largest, not the sum: a sum over the hundreds of low-confidence detections gave
+    every mode about the same background (a braking mode that lingers behind a car
+    collected more than a mode driving through it), so it did not tell them apart."""
     d2 = ((ego_xy[:, :, None] - agent_xy[:, None]) ** 2).sum(dim=-1)                    # (B, Mp, N, T)
     scales = torch.tensor(SCALES_M, dtype=ego_xy.dtype, device=ego_xy.device)
     kernel = torch.exp(-d2[..., None] / (2 * scales ** 2))                               # (B, Mp, N, T, S)
-    return (weight[:, None, :, None, None] * kernel).sum(dim=2)
+    return (weight[:, None, :, None, None] * kernel).amax(dim=2)
 
 
 def mode_occupancy(plan_modes: torch.Tensor, agent_xy: torch.Tensor, motion: torch.Tensor,
