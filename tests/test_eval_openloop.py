@@ -79,6 +79,34 @@ def test_oracle_mode_l2_is_the_best_commanded_mode_in_hindsight():
     assert "plan_l2_avg_oracle" not in planning_metrics([brake], [stop])
 
 
+def test_stopped_obstacle_frames_are_a_standing_actor_in_the_ego_lane_ahead_at_speed():
+    from bridgead.evaluation.planning import is_stopped_obstacle_frame
+
+    def car(x, y=0.0, vx=0.0):
+        return np.array([[x, y, 0.8, 4.5, 1.9, 1.6, 0.0, vx, 0.0]])
+
+    stop = np.stack([np.minimum(np.arange(1, T_PLAN + 1) * 5.0, 8.0), np.zeros(T_PLAN)], axis=1)
+    blocked = _frame(boxes=car(15.0), ego_future=stop)
+    assert is_stopped_obstacle_frame(blocked)
+    for other in (_frame(boxes=car(15.0, vx=8.0)),            # moving: a lead car
+                  _frame(boxes=car(15.0, y=3.5)),             # the next lane
+                  _frame(boxes=car(40.0)), _frame(boxes=car(-10.0)), _frame()):
+        assert not is_stopped_obstacle_frame(other)
+    slow = _frame(boxes=car(15.0))
+    slow.speed = 4.0
+    assert not is_stopped_obstacle_frame(slow)
+    # The subset's metrics: a planner that cruises into the car is off by the braking
+    # distance there, the stopping mode would have been exact.
+    cruise = _frame()
+    modes = np.stack([cruise.ego_future, stop])
+    m = planning_metrics([cruise, blocked], [cruise.ego_future, cruise.ego_future], [modes, modes])
+    assert m["plan_frames_stopped"] == 1 and m["plan_frames"] == 2
+    assert m["plan_l2_avg_stopped"] == pytest.approx(m["cruise_l2_avg_stopped"])
+    assert m["plan_l2_avg_stopped"] > 1.0
+    assert m["plan_l2_avg_stopped_oracle"] == 0.0
+    assert np.isnan(planning_metrics([cruise], [cruise.ego_future])["plan_l2_avg_stopped"])
+
+
 def test_collision_rate_uses_boxes_at_the_same_future_time():
     car = np.array([[21.0, 0.0, 0.8, 4.6, 1.9, 1.6, 0.0, 0.0, 0.0]])   # stopped 21 m ahead
     f = _frame(car)
@@ -171,7 +199,8 @@ def test_eval_openloop_command_reports_every_metric_on_generated_data(capsys):
     result = json.loads(capsys.readouterr().out)
     for key in ("plan_l2_1s", "plan_l2_2s", "plan_l2_3s", "plan_l2_avg", "plan_collision_1s",
                 "plan_collision_3s", "det_map", "det_nds", "track_amota", "track_amotp", "track_ids",
-                "motion_min_ade", "motion_epa", "map_map", "plan_l2_avg_oracle", "plan_l2_avg_hard_oracle"):
+                "motion_min_ade", "motion_epa", "map_map", "plan_l2_avg_oracle", "plan_l2_avg_hard_oracle",
+                "plan_frames_stopped", "plan_l2_avg_stopped"):
         assert key in result
     assert result["frames"] >= 10
     assert all(np.isfinite(result[k]) for k in ("plan_l2_avg", "plan_collision_avg", "det_nds"))

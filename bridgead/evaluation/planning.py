@@ -81,6 +81,23 @@ def collisions(frame: KeyFrame, plan: np.ndarray) -> np.ndarray:
 HARD_FRAME_M = 1.0      # a frame is "hard" when the expert departs from cruising by more (m)
 
 
+# A "stopped-obstacle" frame: an actor standing (speed below STILL_MPS) in the ego lane
+# (|y| < LANE_HALF_M) STOP_AHEAD_M ahead while the ego drives faster than MOVING_MPS: the
+# state a planner must brake or swerve in, and the one the campaigns' threats lead to.
+STILL_MPS, LANE_HALF_M, STOP_AHEAD_M, MOVING_MPS = 0.5, 1.8, (6.0, 25.0), 6.0
+
+
+def is_stopped_obstacle_frame(frame: KeyFrame) -> bool:
+    """Does a standing actor block the ego lane 6-25 m ahead while the ego moves > 6 m/s?"""
+    boxes = np.asarray(frame.gt_boxes, np.float64)
+    if len(boxes) == 0 or frame.speed <= MOVING_MPS:
+        return False
+    still = np.hypot(boxes[:, 7], boxes[:, 8]) < STILL_MPS
+    lo, hi = STOP_AHEAD_M
+    ahead = (boxes[:, 0] > lo) & (boxes[:, 0] < hi) & (np.abs(boxes[:, 1]) < LANE_HALF_M)
+    return bool(np.any(still & ahead))
+
+
 FrameErrors = dict[int, tuple[float, float]]     # horizon (s) -> (L2 m, collision rate)
 
 
@@ -135,7 +152,8 @@ def planning_metrics(frames: list[KeyFrame], plans: list[np.ndarray],
     With `modes` (per frame the commanded planning modes, (M, T, 2)): `plan_l2_avg_oracle`
     and `plan_l2_avg_hard_oracle`, the L2 of the best mode in hindsight (oracle_mode).
     The gap between the plan's L2 and the oracle's is what the mode scores lose; the
-    oracle's own L2 is what the modes' shapes lose.
+    oracle's own L2 is what the modes' shapes lose. The same, suffixed `_stopped`, on the
+    `plan_frames_stopped` frames of is_stopped_obstacle_frame (NaN when there are none).
     """
     model = [_frame_errors(f, p) for f, p in zip(frames, plans, strict=True)]
     cruise = [_frame_errors(f, cruise_extrapolation(f.speed, len(f.ego_future)), with_collisions=False)
@@ -148,9 +166,16 @@ def planning_metrics(frames: list[KeyFrame], plans: list[np.ndarray],
     out["plan_collision_avg_hard"] = sub["plan_collision_avg"]
     out["plan_frames_hard"] = sub["plan_frames"]
     out["cruise_l2_avg_hard"] = _aggregate([cruise[i] for i in hard])["plan_l2_avg"]
+    stopped = [i for i, f in enumerate(frames) if is_stopped_obstacle_frame(f)]
+    sub = _aggregate([model[i] for i in stopped])
+    out["plan_l2_avg_stopped"] = sub["plan_l2_avg"]
+    out["plan_collision_avg_stopped"] = sub["plan_collision_avg"]
+    out["plan_frames_stopped"] = sub["plan_frames"]
+    out["cruise_l2_avg_stopped"] = _aggregate([cruise[i] for i in stopped])["plan_l2_avg"]
     if modes is not None:
         oracle = [_frame_errors(f, oracle_mode(f, m), with_collisions=False)
                   for f, m in zip(frames, modes, strict=True)]
         out["plan_l2_avg_oracle"] = _aggregate(oracle)["plan_l2_avg"]
         out["plan_l2_avg_hard_oracle"] = _aggregate([oracle[i] for i in hard])["plan_l2_avg"]
+        out["plan_l2_avg_stopped_oracle"] = _aggregate([oracle[i] for i in stopped])["plan_l2_avg"]
     return out
