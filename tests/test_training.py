@@ -208,9 +208,11 @@ def test_config_overrides_reach_the_saved_config_and_define_the_run(tmp_path):
     init = stage1_path(tiny_checkpoint())
     soft = tmp_path / "soft.pt"
     train(tiny_train_options(data, soft, init=init, stage2_steps=1,
-                             config_overrides={"plan_score_loss": "soft", "plan_clearance_score": True}))
+                             config_overrides={"plan_score_loss": "soft", "plan_clearance_score": True,
+                                               "loss_weights.plan_cls": 2}))
     model, _ = load_checkpoint(soft, None, "cpu")
     assert model.config.plan_score_loss == "soft" and model.clearance is not None
+    assert model.config.loss_weights.plan_cls == 2.0 and model.config.loss_weights.plan_reg == 1.0
     cut = tmp_path / "cut.pt"
     train(tiny_train_options(data, cut, init=init, stage2_steps=2, checkpoint_every=1, time_limit_s=1e-6,
                              config_overrides={"plan_score_loss": "soft"}))
@@ -219,7 +221,10 @@ def test_config_overrides_reach_the_saved_config_and_define_the_run(tmp_path):
     for bad, message in (({"plan_score_loss": "hinge"}, "plan_score_loss"),
                          ({"stage": 1}, "cannot be set"), ({"no_such_field": 1}, "cannot be set"),
                          ({"plan_clearance_score": "yes"}, "of type bool"),
-                         ({"agent_topk": 2.5}, "of type int")):
+                         ({"agent_topk": 2.5}, "of type int"),
+                         ({"loss_weights.nope": 1.0}, "does not exist"),
+                         ({"loss_weights.plan_cls": -1.0}, "number >= 0"),
+                         ({"loss_weights.plan_cls": True}, "number >= 0")):
         with pytest.raises(ValueError, match=message):
             TrainOptions(data=data, out=soft, config_overrides=bad)
 

@@ -239,6 +239,27 @@ def get_config(name: str, **overrides: object) -> BridgeADConfig:
     return config.replace(**overrides) if overrides else config
 
 
+LOSS_WEIGHT_PREFIX = "loss_weights."
+
+
+def with_overrides(config: BridgeADConfig, overrides: dict[str, object]) -> BridgeADConfig:
+    """The configuration with fields set by name; a key "loss_weights.NAME" sets one loss
+    weight (a number >= 0). ValueError naming an unknown weight or a bad value."""
+    plain = {k: v for k, v in overrides.items() if not k.startswith(LOSS_WEIGHT_PREFIX)}
+    weights = {k.removeprefix(LOSS_WEIGHT_PREFIX): v for k, v in overrides.items()
+               if k.startswith(LOSS_WEIGHT_PREFIX)}
+    if weights:
+        known = sorted(f.name for f in dataclasses.fields(LossWeights))
+        for key, value in weights.items():
+            if key not in known:
+                raise ValueError(f"loss weight {key!r} does not exist; known: {known}")
+            if type(value) not in (int, float) or not 0.0 <= float(value) < float("inf"):
+                raise ValueError(f"loss weight {key!r} must be a number >= 0, not {value!r}")
+        plain["loss_weights"] = dataclasses.replace(config.loss_weights,
+                                                    **{k: float(v) for k, v in weights.items()})
+    return config.replace(**plain) if plain else config
+
+
 def apply_ablation(config: BridgeADConfig, name: str) -> BridgeADConfig:
     """The configuration with one of the paper's modules switched off (CLI ablation names)."""
     if name not in ABLATIONS:

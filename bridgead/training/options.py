@@ -67,11 +67,13 @@ class TrainOptions(BaseModel):
     @model_validator(mode="after")
     def _overrides(self) -> TrainOptions:
         """Each override names a settable field, has that field's type, and leaves a valid config."""
-        from bridgead.model.config import BridgeADConfig, get_config
+        from bridgead.model.config import LOSS_WEIGHT_PREFIX, BridgeADConfig, get_config, with_overrides
 
         defaults = {f.name: f.default for f in dataclasses.fields(BridgeADConfig)}
-        settable = sorted(set(defaults) - {"name", "stage", "loss_weights"})
+        settable = sorted(set(defaults) - {"name", "stage", "loss_weights"}) + [f"{LOSS_WEIGHT_PREFIX}NAME"]
         for key, value in self.config_overrides.items():
+            if key.startswith(LOSS_WEIGHT_PREFIX):
+                continue                                    # checked by with_overrides below
             if key not in settable:
                 raise ValueError(f"config field {key!r} cannot be set; settable: {settable}")
             want = type(defaults[key])
@@ -79,7 +81,7 @@ class TrainOptions(BaseModel):
             if not (type(value) is want or (want is float and type(value) is int)):
                 raise ValueError(f"config field {key!r} takes a value of type {want.__name__}, not {value!r}")
         if self.config_overrides:
-            get_config(self.config, **self.config_overrides)     # raises ValueError naming the problem
+            with_overrides(get_config(self.config), self.config_overrides)   # ValueError naming the problem
         return self
 
     @field_validator("lr_scales")

@@ -58,13 +58,13 @@ def resolve_device(name: str) -> torch.device:
 
 def build_config(opts: TrainOptions, stage: int):
     """The model configuration of `stage`, with the run's ablations applied."""
-    from bridgead.model.config import apply_ablation, get_config
+    from bridgead.model.config import apply_ablation, get_config, with_overrides
 
     config = get_config(opts.config)
     for name in opts.ablations:
         config = apply_ablation(config, name)
     if opts.config_overrides:
-        config = config.replace(**opts.config_overrides)
+        config = with_overrides(config, opts.config_overrides)
     return config.replace(stage=stage)
 
 
