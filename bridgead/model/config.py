@@ -232,11 +232,11 @@ VARIANT_FIELDS = frozenset({field for change in ABLATIONS.values() for field in 
 
 
 def get_config(name: str, **overrides: object) -> BridgeADConfig:
-    """The named configuration ("cpu" | "paper"), with field overrides validated."""
+    """The named configuration ("cpu" | "paper"), with field overrides validated
+    (with_overrides: "loss_weights.NAME" keys set one loss weight)."""
     if name not in CONFIGS:
         raise ValueError(f"unknown BridgeAD config {name!r}; known: {sorted(CONFIGS)}")
-    config = CONFIGS[name]
-    return config.replace(**overrides) if overrides else config
+    return with_overrides(CONFIGS[name], overrides)
 
 
 LOSS_WEIGHT_PREFIX = "loss_weights."

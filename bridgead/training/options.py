@@ -67,7 +67,7 @@ class TrainOptions(BaseModel):
     @model_validator(mode="after")
     def _overrides(self) -> TrainOptions:
         """Each override names a settable field, has that field's type, and leaves a valid config."""
-        from bridgead.model.config import LOSS_WEIGHT_PREFIX, BridgeADConfig, get_config, with_overrides
+        from bridgead.model.config import LOSS_WEIGHT_PREFIX, BridgeADConfig, get_config
 
         defaults = {f.name: f.default for f in dataclasses.fields(BridgeADConfig)}
         settable = sorted(set(defaults) - {"name", "stage", "loss_weights"}) + [f"{LOSS_WEIGHT_PREFIX}NAME"]
@@ -81,7 +81,7 @@ class TrainOptions(BaseModel):
             if not (type(value) is want or (want is float and type(value) is int)):
                 raise ValueError(f"config field {key!r} takes a value of type {want.__name__}, not {value!r}")
         if self.config_overrides:
-            with_overrides(get_config(self.config), self.config_overrides)   # ValueError naming the problem
+            get_config(self.config, **self.config_overrides)     # raises ValueError naming the problem
         return self
 
     @field_validator("lr_scales")

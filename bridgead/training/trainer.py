@@ -74,16 +74,20 @@ def build_model(config) -> torch.nn.Module:
     return BridgeAD(config)
 
 
+def _require_prefixes(names: list[str], prefixes, option: str, what: str) -> None:
+    """ValueError naming the first prefix no name starts with (and the top-level modules)."""
+    for prefix in prefixes:
+        if not any(name.startswith(prefix) for name in names):
+            tops = sorted({name.split(".")[0] for name in names})
+            raise ValueError(f"{option} {prefix!r} matches no {what}; top-level modules: {tops}")
+
+
 def freeze_all_but(model: torch.nn.Module, prefixes: tuple[str, ...]) -> int:
     """Train only the parameters whose names start with one of `prefixes` (e.g.
     "clearance", "planning.head.score"); the others are frozen and frozen batch norms
     keep their running statistics (eval mode). Returns the number of trainable
     parameters; ValueError when a prefix matches nothing."""
-    names = [name for name, _ in model.named_parameters()]
-    for prefix in prefixes:
-        if not any(name.startswith(prefix) for name in names):
-            tops = sorted({name.split(".")[0] for name in names})
-            raise ValueError(f"--train-only {prefix!r} matches no parameter; top-level modules: {tops}")
+    _require_prefixes([name for name, _ in model.named_parameters()], prefixes, "--train-only", "parameter")
     count = 0
     for name, param in model.named_parameters():
         param.requires_grad_(name.startswith(prefixes))
@@ -100,11 +104,7 @@ def param_groups(model: torch.nn.Module, lr_scales: dict[str, float]) -> list[di
     first prefix of `lr_scales` a name starts with sets its factor, 1 otherwise.
     ValueError when a prefix matches no trainable parameter."""
     named = [(name, p) for name, p in model.named_parameters() if p.requires_grad]
-    for prefix in lr_scales:
-        if not any(name.startswith(prefix) for name, _ in named):
-            tops = sorted({name.split(".")[0] for name, _ in named})
-            raise ValueError(f"--lr-scale {prefix!r} matches no trainable parameter; "
-                             f"top-level modules: {tops}")
+    _require_prefixes([name for name, _ in named], lr_scales, "--lr-scale", "trainable parameter")
     groups: dict[float, list[torch.nn.Parameter]] = {}
     for name, param in named:
         scale = next((f for prefix, f in lr_scales.items() if name.startswith(prefix)), 1.0)

@@ -55,11 +55,10 @@ _MANIFEST_DEFAULTS = {"late_reaction": False, "learner": None}
 
 
 def _file_digest(path: Path) -> str:
-    """SHA-256 of a file (a learner checkpoint: a dataset is tied to the model that drove it)."""
+    """SHA-256 of a file (a learner checkpoint, checked by _check_learner first: a dataset
+    is tied to the model that drove it)."""
     import hashlib
 
-    if not Path(path).is_file():
-        raise ValueError(f"--learner {path} is not a file")
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
