@@ -26,6 +26,7 @@ class LossWeights:
     mot_cls: float = 0.1
     plan_reg: float = 1.0
     plan_cls: float = 0.5
+    plan_speed: float = 1.0      # this testbed's speed-profile head (plan_speed_head), not the paper's
 
 
 @dataclass(frozen=True)
@@ -63,6 +64,10 @@ class BridgeADConfig:
     # Learned braking along each planning mode from its clearance to the detected agents
     # (bridgead.model.clearance.ClearanceBrake): this testbed's addition, not the paper's.
     plan_clearance_brake: bool = False
+    # A learned speed profile along the chosen plan from the detected agents in its frame,
+    # trained against the expert's progress in every frame
+    # (bridgead.model.speed_profile.SpeedProfileHead): this testbed's addition, not the paper's.
+    plan_speed_head: bool = False
     # --- image encoder ---
     backbone_block: str = "bottleneck"       # "basic" (ResNet-18/34 style) or "bottleneck" (ResNet-50 style)
     backbone_layers: tuple[int, ...] = (3, 4, 6, 3)
@@ -228,7 +233,8 @@ ABLATIONS: dict[str, dict[str, object]] = {
 # change how the model computes, not its sizes; the checkpoint's own values are used.
 VARIANT_FIELDS = frozenset({field for change in ABLATIONS.values() for field in change}
                            | {"plan_cruise_prior", "agent_topk", "plan_score_loss", "plan_score_temperature",
-                              "plan_clearance_score", "plan_clearance_brake"})
+                              "plan_clearance_score", "plan_clearance_brake",
+                              "plan_speed_head"})
 
 
 def get_config(name: str, **overrides: object) -> BridgeADConfig:

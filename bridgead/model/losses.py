@@ -16,6 +16,7 @@ from scipy.optimize import linear_sum_assignment
 
 from bridgead.model import geometry as geo
 from bridgead.model.config import BridgeADConfig
+from bridgead.model.speed_profile import arc_lengths
 
 FOCAL_ALPHA = 0.25
 FOCAL_GAMMA = 2.0
@@ -172,7 +173,7 @@ class BridgeADLoss:
                 raise ValueError(f"targets[{key!r}] must be a list of {b} items (one per stream)")
         zero = out["plan_modes"].sum() * 0.0
         det_cls, det_reg, map_cls, map_reg = zero, zero, zero, zero
-        mot_reg, mot_cls, plan_reg, plan_cls = zero, zero, zero, zero
+        mot_reg, mot_cls, plan_reg, plan_cls, plan_speed = zero, zero, zero, zero, zero
         last_match: list[tuple[torch.Tensor, torch.Tensor]] = []
         for i in range(b):
             gt_cls = torch.as_tensor(targets["gt_classes"][i], dtype=torch.long, device=dev).reshape(-1)
@@ -206,6 +207,8 @@ class BridgeADLoss:
         if stage == 2:
             mot_reg, mot_cls = self._motion(out, targets, last_match, dev)
             plan_reg, plan_cls = self._plan(out, targets, dev)
+            if out.get("plan_progress") is not None:
+                plan_speed = self._plan_speed(out, targets, dev)
         w = self.w
         losses = {
             "det_cls": det_cls, "det_reg": det_reg, "map_cls": map_cls, "map_reg": map_reg,
@@ -213,8 +216,10 @@ class BridgeADLoss:
             "det": w.det_cls * det_cls + w.det_reg * det_reg,
             "map": w.map_cls * map_cls + w.map_reg * map_reg,
             "motion": w.mot_cls * mot_cls + w.mot_reg * mot_reg,
-            "plan": w.plan_cls * plan_cls + w.plan_reg * plan_reg,
+            "plan": w.plan_cls * plan_cls + w.plan_reg * plan_reg + w.plan_speed * plan_speed,
         }
+        if out.get("plan_progress") is not None:
+            losses["plan_speed"] = plan_speed
         losses["total"] = losses["det"] + losses["map"] + losses["motion"] + losses["plan"]
         return losses
 
@@ -245,6 +250,26 @@ class BridgeADLoss:
                              valid[keep])
         n = int(keep.sum())
         return reg / n, cls / n
+
+    def _plan_speed(self, out: dict, targets: dict, dev: torch.device) -> torch.Tensor:
+        """Smooth L1 (m) between the speed head's progress along the chosen path and the
+        distance the expert drove by each step, over valid steps; hard-example weights as
+        for planning."""
+        progress = out["plan_progress"]                                                  # (B, T)
+        b, t = progress.shape
+        target = torch.as_tensor(targets["ego_future"], dtype=torch.float32, device=dev).reshape(b, t, 2)
+        expert = arc_lengths(target)
+        valid = targets.get("ego_future_valid")
+        valid = (torch.ones(b, t, dtype=torch.bool, device=dev) if valid is None
+                 else torch.as_tensor(valid, dtype=torch.bool, device=dev).reshape(b, t))
+        # a step counts only if every step up to it is valid (the distance is cumulative)
+        valid = valid.long().cumprod(dim=-1).bool()
+        weight = valid.to(progress.dtype)
+        if targets.get("plan_weight") is not None:
+            hard = torch.as_tensor(targets["plan_weight"], dtype=progress.dtype, device=dev)
+            weight = weight * hard.reshape(b, 1)
+        per_step = F.smooth_l1_loss(progress, expert, reduction="none")
+        return (per_step * weight).sum() / weight.sum().clamp(min=1.0)
 
     def _plan(self, out: dict, targets: dict, dev: torch.device) -> tuple[torch.Tensor, ...]:
         if "ego_future" not in targets:

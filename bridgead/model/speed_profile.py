@@ -1,0 +1,135 @@
+"""Learned speed profile along the chosen plan: how far the ego should get by each plan step.
+
+Why: the planning modes are chosen by scores that, in this small model, learned a prior
+over modes rather than a judgement of the scene (docs/training.md, "DAgger with the model
+driving"): with a stopped car ahead the chosen mode still cruises. Winner-takes-all
+training gives the mode scores one bit per frame; this head gets a dense target in every
+frame instead, the distance the expert drove along its path by each step, and reads the
+scene the way a car-following rule does: each detected agent's position and predicted
+motion in the frame of the chosen path (how far along it, how far to the side), its
+confidence and class, and the ego's speed. Everything it reads is the model's own output,
+detached (no ground truth at run time, no hand-set rule): when to slow down is learned by
+imitation. It can only slow a plan down (factors in (0, 1] of the path's own progress),
+keeping the path's shape. This testbed's addition, not the paper's;
+`BridgeADConfig.plan_speed_head`.
+
+Shapes: B streams, N agents, T plan steps (0.5 s apart), P = T + 1 points per agent
+(now and its T predicted positions), A agent features, E ego features, H hidden.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from bridgead.model.layers import mlp
+
+EXTENSION_M = 60.0     # the path goes on straight past its last waypoint, so agents beyond it project
+STILL_M = 0.5          # a path shorter than this (ego standing) points straight ahead (+x)
+S_SCALE_M = 20.0       # feature scales: along the path, to the side, speeds
+D_SCALE_M = 3.0
+V_SCALE_MPS = 10.0
+
+
+def arc_lengths(path: torch.Tensor) -> torch.Tensor:
+    """(..., T, 2) waypoints from the origin -> (..., T) distance travelled along them (m)."""
+    prev = torch.cat([torch.zeros_like(path[..., :1, :]), path[..., :-1, :]], dim=-2)
+    return (path - prev).norm(dim=-1).cumsum(dim=-1)
+
+
+def _polyline(path: torch.Tensor) -> torch.Tensor:
+    """(B, T, 2) -> (B, T + 2, 2): the origin, the waypoints, and a straight extension."""
+    end = path[:, -1]
+    length = end.norm(dim=-1, keepdim=True)
+    ahead = torch.zeros_like(end)
+    ahead[:, 0] = 1.0
+    direction = torch.where(length > STILL_M, end / length.clamp(min=STILL_M), ahead)
+    origin = torch.zeros_like(path[:, :1])
+    return torch.cat([origin, path, (end + EXTENSION_M * direction)[:, None]], dim=1)
+
+
+def path_coordinates(points: torch.Tensor, path: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """points (B, N, P, 2) and path (B, T, 2) in the ego frame -> (s, d), each (B, N, P):
+    the distance along the path (from the ego, extended straight past its end) of each
+    point's nearest path point, and its signed distance to the side (left positive)."""
+    line = _polyline(path)                                                              # (B, L, 2)
+    a, b = line[:, :-1], line[:, 1:]                                                    # (B, S, 2)
+    seg = b - a
+    seg_len = seg.norm(dim=-1).clamp(min=1e-6)                                          # (B, S)
+    start_s = torch.cat([torch.zeros_like(seg_len[:, :1]), seg_len.cumsum(dim=-1)[:, :-1]], dim=-1)
+    rel = points[:, :, :, None] - a[:, None, None]                                      # (B, N, P, S, 2)
+    unit = seg / seg_len[..., None]
+    along = (rel * unit[:, None, None]).sum(dim=-1).clamp(min=0.0)
+    along = torch.minimum(along, seg_len[:, None, None])
+    nearest = a[:, None, None] + along[..., None] * unit[:, None, None]
+    dist = (points[:, :, :, None] - nearest).norm(dim=-1)                              # (B, N, P, S)
+    best = dist.argmin(dim=-1, keepdim=True)
+    s = (start_s[:, None, None] + along).gather(-1, best).squeeze(-1)
+    cross = unit[:, None, None, :, 0] * rel[..., 1] - unit[:, None, None, :, 1] * rel[..., 0]
+    d = cross.gather(-1, best).squeeze(-1)
+    return s, d
+
+
+def retime(path: torch.Tensor, progress: torch.Tensor) -> torch.Tensor:
+    """path (B, T, 2) from the origin, progress (B, T) distances (m) along it, at most its
+    length -> (B, T, 2) the points of the path at those distances (its shape kept)."""
+    line = torch.cat([torch.zeros_like(path[:, :1]), path], dim=1)                     # (B, T + 1, 2)
+    cum = torch.cat([torch.zeros_like(progress[:, :1]), arc_lengths(path)], dim=1)     # (B, T + 1)
+    target = torch.minimum(progress, cum[:, -1:])
+    seg = torch.searchsorted(cum.contiguous(), target.contiguous(), right=True).clamp(1, path.shape[1])
+    lo, hi = cum.gather(1, seg - 1), cum.gather(1, seg)
+    frac = ((target - lo) / (hi - lo).clamp(min=1e-6)).clamp(0.0, 1.0)[..., None]
+    idx = seg[..., None].expand(-1, -1, 2)
+    return line.gather(1, idx - 1) + frac * (line.gather(1, idx) - line.gather(1, idx - 1))
+
+
+class SpeedProfileHead(nn.Module):
+    """Per-step factors f_t in (0, 1] of the chosen path's own progress, from the agents in
+    that path's frame (a shared MLP per agent, conditioned on the ego features, then the
+    maximum over agents) and the ego features (speed, command, the path's progress).
+    f = sigmoid(z), z's bias starting at Z_START with zero weights: an untrained head keeps
+    88 % of the path's progress. (A start nearer 1 leaves the factor in sigmoid's flat
+    tail, where it hardly learns: measured with exp(-softplus(z)) from z = -6.)"""
+
+    Z_START = 2.0
+
+    def __init__(self, t_plan: int, num_classes: int, num_commands: int, hidden: int) -> None:
+        super().__init__()
+        self.t_plan = t_plan
+        self.num_classes = num_classes
+        self.num_commands = num_commands
+        agent_dims = 2 * (t_plan + 1) + 1 + num_classes + 2 + 2
+        ego_dims = 1 + num_commands + t_plan
+        self.agent = mlp(agent_dims + ego_dims, hidden, hidden)
+        self.out = mlp(hidden + ego_dims, hidden, t_plan)
+        nn.init.zeros_(self.out[-1].weight)
+        nn.init.constant_(self.out[-1].bias, self.Z_START)
+
+    def forward(self, path: torch.Tensor, speed: torch.Tensor, command: torch.Tensor,
+                agent_xy: torch.Tensor, agent_future: torch.Tensor, agent_velocity: torch.Tensor,
+                agent_size: torch.Tensor, confidence: torch.Tensor, classes: torch.Tensor,
+                agent_valid: torch.Tensor | None) -> torch.Tensor:
+        """path (B, T, 2) chosen plan; speed (B,) m/s; command (B,); agent_xy (B, N, 2);
+        agent_future (B, N, T, 2) predicted centres; agent_velocity (B, N, 2) m/s;
+        agent_size (B, N, 2) length, width; confidence (B, N); classes (B, N);
+        agent_valid (B, N) bool or None (all) -> progress (B, T) m, at most the path's own."""
+        path, speed = path.detach(), speed.detach()
+        b, n = agent_xy.shape[:2]
+        mode_s = arc_lengths(path)                                                       # (B, T)
+        commands = F.one_hot(command.long(), self.num_commands).to(path)
+        ego = torch.cat([(speed / V_SCALE_MPS)[:, None], commands, mode_s / S_SCALE_M], dim=-1)   # (B, E)
+        points = torch.cat([agent_xy[:, :, None], agent_future], dim=2).detach()         # (B, N, P, 2)
+        s, d = path_coordinates(points, path)
+        agents = torch.cat([s / S_SCALE_M, d / D_SCALE_M, confidence.detach()[..., None],
+                            F.one_hot(classes.long(), self.num_classes).to(path),
+                            agent_velocity.detach() / V_SCALE_MPS, agent_size.detach() / 5.0], dim=-1)
+        h = self.agent(torch.cat([agents, ego[:, None].expand(b, n, -1)], dim=-1))       # (B, N, H)
+        if agent_valid is not None:
+            h = h.masked_fill(~agent_valid[..., None], float("-inf"))
+        pooled = h.amax(dim=1)
+        pooled = torch.where(torch.isfinite(pooled), pooled, torch.zeros_like(pooled))   # no agent: zeros
+        z = self.out(torch.cat([pooled, ego], dim=-1))                                   # (B, T)
+        factor = torch.sigmoid(z)
+        steps = torch.diff(mode_s, dim=-1, prepend=torch.zeros_like(mode_s[:, :1]))
+        return (factor * steps).cumsum(dim=-1)

@@ -1,0 +1,128 @@
+"""The learned speed profile along the chosen plan: path coordinates, retiming, the head, its loss."""
+
+import pytest
+import torch
+from model_rig import model_inputs, one_torch_thread  # noqa: F401
+
+from bridgead.model.bridgead import BridgeAD
+from bridgead.model.config import get_config
+from bridgead.model.speed_profile import SpeedProfileHead, arc_lengths, path_coordinates, retime
+
+T = 6
+
+
+def _straight(speed: float = 10.0, b: int = 1) -> torch.Tensor:
+    x = torch.arange(1, T + 1, dtype=torch.float32) * 0.5 * speed
+    return torch.stack([x, torch.zeros(T)], dim=-1)[None].repeat(b, 1, 1)              # (B, T, 2)
+
+
+def _left_turn() -> torch.Tensor:
+    """5 m straight on, then 5 m up along +y: an L-shaped path of 10 m (2 m per step)."""
+    return torch.tensor([[[2.0, 0.0], [4.0, 0.0], [5.0, 1.0], [5.0, 3.0], [5.0, 5.0], [5.0, 7.0]]])
+
+
+def test_path_coordinates_measure_along_and_beside_the_path_and_past_its_end():
+    path = _straight()                                                                 # 5 ... 30 m along +x
+    points = torch.tensor([[[[12.0, 1.5], [12.0, -2.0], [50.0, 0.5], [-3.0, 0.0]]]])   # (1, 1, 4, 2)
+    s, d = path_coordinates(points, path)
+    assert s.shape == d.shape == (1, 1, 4)
+    assert torch.allclose(s[0, 0], torch.tensor([12.0, 12.0, 50.0, 0.0]), atol=1e-5)  # past the end: extended
+    assert torch.allclose(d[0, 0, :3], torch.tensor([1.5, -2.0, 0.5]), atol=1e-5)      # left positive
+    # Along a turn the distance follows the path, not the straight line.
+    s, d = path_coordinates(torch.tensor([[[[4.0, 5.0]]]]), _left_turn())
+    assert float(s) == pytest.approx(4.0 + 2 ** 0.5 + 4.0, abs=1e-4)                   # beside (5, 5)
+    assert float(d) == pytest.approx(1.0, abs=1e-4)                                    # left of the +y leg
+    # A standing ego's path (all waypoints at the origin) points straight ahead.
+    s, d = path_coordinates(torch.tensor([[[[8.0, -1.0]]]]), torch.zeros(1, T, 2))
+    assert float(s) == pytest.approx(8.0) and float(d) == pytest.approx(-1.0)
+
+
+def test_retime_keeps_the_path_and_moves_along_it():
+    path = _left_turn()
+    full = arc_lengths(path)
+    assert torch.allclose(retime(path, full), path, atol=1e-5)                         # its own progress
+    half = retime(path, 0.5 * full)
+    s, d = path_coordinates(half[:, None], path)
+    assert torch.allclose(d, torch.zeros_like(d), atol=1e-5)                           # still on the path
+    assert torch.allclose(s[0, 0], 0.5 * full[0], atol=1e-4)
+    assert float(retime(path, torch.zeros(1, T)).abs().max()) == 0.0                   # a stop at the origin
+    beyond = retime(path, full + 10.0)                                                 # never past the end
+    assert torch.allclose(beyond, path[:, -1:].expand_as(path), atol=1e-5)
+
+
+def _agents(b: int = 1):
+    """A car stopped 15 m ahead in the lane (agent 0) and one 40 m to the side (agent 1)."""
+    xy = torch.tensor([[15.0, 0.0], [10.0, 40.0]])[None].repeat(b, 1, 1)
+    future = xy[:, :, None].repeat(1, 1, T, 1)
+    return dict(agent_xy=xy, agent_future=future, agent_velocity=torch.zeros(b, 2, 2),
+                agent_size=torch.tensor([4.5, 1.9]).expand(b, 2, 2),
+                confidence=torch.tensor([[0.9, 0.8]]).repeat(b, 1),
+                classes=torch.zeros(b, 2, dtype=torch.long))
+
+
+def test_head_only_slows_the_path_and_its_factors_learn_from_the_agents():
+    torch.manual_seed(0)
+    head = SpeedProfileHead(T, 6, 3, 16)
+    path = _straight(10.0)
+    speed, command = torch.tensor([10.0]), torch.tensor([2])
+    start = head(path, speed, command, agent_valid=None, **_agents())
+    assert start.shape == (1, T)
+    assert torch.allclose(start, torch.sigmoid(torch.tensor(head.Z_START)) * arc_lengths(path), atol=1e-5)
+    # Fit it to stop short of the stopped car when it is in the lane, to drive on when only
+    # the far agent is visible: the same head must tell the two scenes apart.
+    stop_target = torch.tensor([[4.0, 7.0, 8.5, 9.0, 9.0, 9.0]])
+    drive_target = arc_lengths(path)
+    hidden_car = torch.tensor([[False, True]])
+    opt = torch.optim.Adam(head.parameters(), lr=1e-2)
+    for _ in range(300):
+        with_car = head(path, speed, command, agent_valid=None, **_agents())
+        without = head(path, speed, command, agent_valid=hidden_car, **_agents())
+        loss = (with_car - stop_target).abs().mean() + (without - drive_target).abs().mean()
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    with torch.no_grad():
+        stop = head(path, speed, command, agent_valid=None, **_agents())
+        drive = head(path, speed, command, agent_valid=hidden_car, **_agents())
+        nobody = head(path, speed, command, agent_valid=torch.zeros(1, 2, dtype=torch.bool), **_agents())
+    assert float(stop[0, -1]) < 11.0 and float(drive[0, -1]) > 27.0
+    assert bool((stop <= arc_lengths(path) + 1e-5).all())                             # only slows down
+    assert torch.isfinite(nobody).all()                                                # no agent at all
+
+
+def test_model_with_the_speed_head_retimes_the_chosen_mode_and_trains_only_the_head():
+    cfg = get_config("cpu").replace(plan_speed_head=True)
+    torch.manual_seed(0)
+    model = BridgeAD(cfg).eval()
+    inputs = model_inputs(cfg, batch=2, speed=10.0)
+    with torch.no_grad():
+        out = model(**inputs)
+    path, progress = out["plan_path"], out["plan_progress"]
+    assert progress.shape == (2, cfg.t_plan)
+    assert torch.allclose(out["plan"], retime(path, progress), atol=1e-5)
+    chosen = out["plan_modes"][torch.arange(2), out["plan_mode_index"]]
+    assert torch.allclose(path, chosen)                                                # shape from the mode
+    # The loss: a plan_speed term against the expert's distance, whose gradient reaches the
+    # head and nothing upstream (its inputs are detached).
+    model.train()
+    model.reset_memory()
+    out = model(**inputs)
+    expert = _straight(4.0, b=2)
+    targets = {"ego_future": expert, "ego_future_valid": torch.ones(2, T, dtype=torch.bool),
+               "gt_boxes": [torch.zeros(0, 9)] * 2, "gt_classes": [torch.zeros(0, dtype=torch.long)] * 2,
+               "gt_map": [[]] * 2, "gt_map_classes": [torch.zeros(0, dtype=torch.long)] * 2,
+               "gt_future": [torch.zeros(0, 12, 2)] * 2,
+               "gt_future_valid": [torch.zeros(0, 12, dtype=torch.bool)] * 2}
+    losses = model.loss(out, targets, stage=2)
+    want = torch.nn.functional.smooth_l1_loss(out["plan_progress"], arc_lengths(expert))
+    assert float(losses["plan_speed"].detach()) == pytest.approx(float(want.detach()), rel=1e-5)
+    model.zero_grad()
+    losses["plan_speed"].backward()
+    grads = {name.split(".")[0] for name, p in model.named_parameters()
+             if p.grad is not None and float(p.grad.abs().max()) > 0}
+    assert grads == {"speed_profile"}
+    # Without the head there is no such term and the plan is the chosen mode.
+    plain = BridgeAD(cfg.replace(plan_speed_head=False)).eval()
+    with torch.no_grad():
+        out = plain(**inputs)
+    assert out["plan_progress"] is None and torch.equal(out["plan"], out["plan_path"])
