@@ -20,6 +20,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "tune": ("tune", "search tracking-controller weights over the maneuver set"),
     "datagen": ("datagen", "generate expert-driven training data"),
     "train": ("train", "train the BridgeAD model"),
+    "train-speed-head": ("train_speed_head", "add the learned speed-profile head to a trained model"),
     "eval-openloop": ("eval_openloop", "open-loop metrics of a checkpoint on a data split"),
     "serve": ("serve", "serve the model as a NeuroNCAP-compatible HTTP model node"),
     "bench": ("bench", "performance figures of every part"),

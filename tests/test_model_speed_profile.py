@@ -6,7 +6,15 @@ from model_rig import model_inputs, one_torch_thread  # noqa: F401
 
 from bridgead.model.bridgead import BridgeAD
 from bridgead.model.config import get_config
-from bridgead.model.speed_profile import SpeedProfileHead, arc_lengths, path_coordinates, retime
+from bridgead.model.speed_profile import (
+    SpeedProfileHead,
+    arc_lengths,
+    head_inputs,
+    path_coordinates,
+    progress_loss,
+    retime,
+    slowed,
+)
 
 T = 6
 
@@ -60,14 +68,14 @@ def _agents(b: int = 1):
                 classes=torch.zeros(b, 2, dtype=torch.long))
 
 
-def test_head_only_slows_the_path_and_its_factors_learn_from_the_agents():
+def test_head_learns_to_stop_for_an_agent_in_the_path_and_only_slows_the_plan():
     torch.manual_seed(0)
     head = SpeedProfileHead(T, 6, 3, 16)
     path = _straight(10.0)
     speed, command = torch.tensor([10.0]), torch.tensor([2])
     start = head(path, speed, command, agent_valid=None, **_agents())
     assert start.shape == (1, T)
-    assert torch.allclose(start, torch.sigmoid(torch.tensor(head.Z_START)) * arc_lengths(path), atol=1e-5)
+    assert bool((start[:, 1:] >= start[:, :-1]).all())                                 # never backwards
     # Fit it to stop short of the stopped car when it is in the lane, to drive on when only
     # the far agent is visible: the same head must tell the two scenes apart.
     stop_target = torch.tensor([[4.0, 7.0, 8.5, 9.0, 9.0, 9.0]])
@@ -86,8 +94,10 @@ def test_head_only_slows_the_path_and_its_factors_learn_from_the_agents():
         drive = head(path, speed, command, agent_valid=hidden_car, **_agents())
         nobody = head(path, speed, command, agent_valid=torch.zeros(1, 2, dtype=torch.bool), **_agents())
     assert float(stop[0, -1]) < 11.0 and float(drive[0, -1]) > 27.0
-    assert bool((stop <= arc_lengths(path) + 1e-5).all())                             # only slows down
-    assert torch.isfinite(nobody).all()                                                # no agent at all
+    assert torch.isfinite(nobody).all()
+    # Applied to the path it only ever slows it down.
+    assert torch.allclose(slowed(path, drive + 5.0), path, atol=1e-5)
+    assert torch.allclose(arc_lengths(slowed(path, stop)), stop, atol=1e-4)
 
 
 def test_model_with_the_speed_head_retimes_the_chosen_mode_and_trains_only_the_head():
@@ -99,7 +109,7 @@ def test_model_with_the_speed_head_retimes_the_chosen_mode_and_trains_only_the_h
         out = model(**inputs)
     path, progress = out["plan_path"], out["plan_progress"]
     assert progress.shape == (2, cfg.t_plan)
-    assert torch.allclose(out["plan"], retime(path, progress), atol=1e-5)
+    assert torch.allclose(out["plan"], slowed(path, progress), atol=1e-5)
     chosen = out["plan_modes"][torch.arange(2), out["plan_mode_index"]]
     assert torch.allclose(path, chosen)                                                # shape from the mode
     # The loss: a plan_speed term against the expert's distance, whose gradient reaches the
@@ -115,6 +125,8 @@ def test_model_with_the_speed_head_retimes_the_chosen_mode_and_trains_only_the_h
                "gt_future_valid": [torch.zeros(0, 12, dtype=torch.bool)] * 2}
     losses = model.loss(out, targets, stage=2)
     want = torch.nn.functional.smooth_l1_loss(out["plan_progress"], arc_lengths(expert))
+    direct = progress_loss(out["plan_progress"], expert, torch.ones(2, T, dtype=torch.bool))
+    assert float(direct.detach()) == pytest.approx(float(want.detach()), rel=1e-5)
     assert float(losses["plan_speed"].detach()) == pytest.approx(float(want.detach()), rel=1e-5)
     model.zero_grad()
     losses["plan_speed"].backward()
@@ -126,3 +138,35 @@ def test_model_with_the_speed_head_retimes_the_chosen_mode_and_trains_only_the_h
     with torch.no_grad():
         out = plain(**inputs)
     assert out["plan_progress"] is None and torch.equal(out["plan"], out["plan_path"])
+
+
+def test_progress_loss_counts_steps_only_while_every_earlier_step_is_valid():
+    progress = torch.tensor([[5.0, 10.0, 15.0, 20.0, 25.0, 30.0]])
+    expert = _straight(10.0)
+    assert float(progress_loss(progress, expert, torch.ones(1, T, dtype=torch.bool))) == 0.0
+    late = progress.clone()
+    late[0, 3:] += 10.0                                        # wrong only from step 3 on
+    broken = torch.tensor([[True, True, False, True, True, True]])
+    assert float(progress_loss(late, expert, broken)) == 0.0   # steps 3-5 follow an invalid step
+    assert float(progress_loss(late, expert, torch.ones(1, T, dtype=torch.bool))) == pytest.approx(4.75)
+
+
+def test_head_inputs_keep_the_attended_agents_with_their_most_likely_paths():
+    b, n, m = 2, 4, 3
+    boxes = torch.zeros(b, n, 9)
+    boxes[..., 0] = torch.arange(n, dtype=torch.float32) * 10.0             # agent i at x = 10 i
+    boxes[..., 7] = 1.0
+    offsets = torch.zeros(b, n, m, 12, 2)
+    offsets[:, :, 1, :, 1] = 2.0                                             # mode 1 drifts 2 m left
+    scores = torch.zeros(b, n, m)
+    scores[:, :, 1] = 1.0
+    valid = torch.tensor([[True, False, True, False], [False, True, False, True]])
+    inputs = head_inputs(_straight(10.0, b=b), torch.full((b,), 10.0), torch.full((b,), 2), boxes, offsets,
+                         scores, torch.rand(b, n), torch.zeros(b, n, dtype=torch.long), valid)
+    assert inputs["agent_xy"].shape == (b, 2, 2) and inputs["agent_future"].shape == (b, 2, T, 2)
+    assert inputs["agent_xy"][:, :, 0].tolist() == [[0.0, 20.0], [10.0, 30.0]]
+    assert torch.allclose(inputs["agent_future"][..., 1], torch.full((b, 2, T), 2.0))
+    assert not any(v.requires_grad for v in inputs.values())
+    every = head_inputs(_straight(), torch.ones(1), torch.ones(1), boxes[:1], offsets[:1], scores[:1],
+                        torch.rand(1, n), torch.zeros(1, n, dtype=torch.long), None)
+    assert every["agent_xy"].shape == (1, n, 2)                              # no mask: all agents

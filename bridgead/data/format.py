@@ -110,7 +110,7 @@ def shard_paths(root: Path, index: int) -> tuple[Path, Path]:
     return root / f"{stem}.npz", root / f"{stem}.json"
 
 
-def _sha256(path: Path) -> str:
+def file_sha256(path: Path) -> str:
     digest = hashlib.sha256()
     with open(path, "rb") as fh:
         for chunk in iter(lambda: fh.read(1 << 20), b""):
@@ -118,7 +118,7 @@ def _sha256(path: Path) -> str:
     return digest.hexdigest()
 
 
-def _atomic_write_bytes(path: Path, writer) -> None:
+def atomic_write_bytes(path: Path, writer) -> None:
     """Write through `writer(file_handle)` into a temp file, fsync, rename onto path."""
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
     with open(tmp, "wb") as fh:
@@ -177,10 +177,10 @@ def write_scene(root: Path, index: int, frames: list[KeyFrame], scene_info: dict
     arrays["jpeg"], arrays["jpeg_offsets"] = _ragged(blobs, (), np.uint8)
     arrays["format_version"] = np.array(FORMAT_VERSION)
 
-    _atomic_write_bytes(npz_path, lambda fh: np.savez(fh, **arrays))
+    atomic_write_bytes(npz_path, lambda fh: np.savez(fh, **arrays))
     meta = {"format_version": FORMAT_VERSION, "index": index, "frames": len(frames),
-            "bytes": npz_path.stat().st_size, "sha256": _sha256(npz_path), "scene": scene_info}
-    _atomic_write_bytes(meta_path, lambda fh: fh.write(json.dumps(meta, indent=1).encode()))
+            "bytes": npz_path.stat().st_size, "sha256": file_sha256(npz_path), "scene": scene_info}
+    atomic_write_bytes(meta_path, lambda fh: fh.write(json.dumps(meta, indent=1).encode()))
     return npz_path
 
 
@@ -201,7 +201,7 @@ def verify_shard(npz_path: Path) -> dict:
     if npz_path.stat().st_size != meta.get("bytes"):
         raise ShardError(f"{npz_path}: size {npz_path.stat().st_size} != sidecar's "
                          f"{meta.get('bytes')} (truncated)")
-    if _sha256(npz_path) != meta.get("sha256"):
+    if file_sha256(npz_path) != meta.get("sha256"):
         raise ShardError(f"{npz_path}: SHA-256 mismatch (corrupt shard)")
     return meta
 

@@ -26,7 +26,7 @@ from bridgead.model.losses import BridgeADLoss
 from bridgead.model.mapping import MapDecoder
 from bridgead.model.memory import MemoryQueue
 from bridgead.model.motion_planning import AgentInteraction, Mot2DetFusion, MotionModule, PlanningModule
-from bridgead.model.speed_profile import SpeedProfileHead, retime
+from bridgead.model.speed_profile import SpeedProfileHead, head_inputs, slowed
 
 # Rough scales of speed (m/s), yaw rate (rad/s), accelerations (m/s^2) so the ego MLP sees O(1) inputs.
 EGO_STATUS_SCALE = (10.0, 0.5, 3.0, 3.0)
@@ -189,16 +189,11 @@ class BridgeAD(nn.Module):
         path, progress = plan, None
         if self.speed_profile is not None:
             # this testbed's learned speed profile along the chosen path (bridgead.model.speed_profile)
-            boxes = geo.decode_boxes(anchor).detach()                                    # (B, N, 9)
-            best_motion = motion_scores.detach().argmax(dim=-1)                          # (B, N)
-            t = cfg.t_plan
-            idx = best_motion[:, :, None, None, None].expand(-1, -1, 1, t, 2)
-            future = (motion_offsets.detach()[..., :t, :].gather(2, idx).squeeze(2)
-                      + boxes[:, :, None, :2])                                           # (B, N, T, 2)
-            progress = self.speed_profile(path, ego_status.to(dev).float()[:, 0], command, boxes[..., :2],
-                                          future, boxes[..., 7:9], boxes[..., 3:5], confidence.values,
-                                          confidence.indices, agent_valid)
-            plan = retime(path.detach(), progress)
+            inputs = head_inputs(path, ego_status.to(dev).float()[:, 0], command, geo.decode_boxes(anchor),
+                                 motion_offsets, motion_scores, confidence.values, confidence.indices,
+                                 agent_valid)
+            progress = self.speed_profile(**inputs)
+            plan = slowed(path.detach(), progress)
         return {
             "det": det_outputs,                        # per layer: anchor (B, N, 11), cls (B, N, classes)
             "boxes": geo.decode_boxes(anchor),         # (B, N, 9) x y z l w h yaw vx vy
@@ -214,7 +209,7 @@ class BridgeAD(nn.Module):
             "plan_mode_index": mode_index,             # (B,)
             "plan": plan,                              # (B, T_plan, 2) ego frame, 0.5 s steps
             "plan_path": path,                         # (B, T_plan, 2) the chosen mode, before the speed head
-            "plan_progress": progress,                 # (B, T_plan) m along plan_path; None: no speed head
+            "plan_progress": progress,                 # (B, T_plan) m, the speed head's; None: no head
             "command": command,                        # (B,)
             "motion_queries": motion_q,                # (B, N, M, T_mot, C)
             "plan_queries": plan_q,                    # (B, Mp, T_plan, C)

@@ -16,7 +16,7 @@ from scipy.optimize import linear_sum_assignment
 
 from bridgead.model import geometry as geo
 from bridgead.model.config import BridgeADConfig
-from bridgead.model.speed_profile import arc_lengths
+from bridgead.model.speed_profile import progress_loss
 
 FOCAL_ALPHA = 0.25
 FOCAL_GAMMA = 2.0
@@ -252,24 +252,17 @@ class BridgeADLoss:
         return reg / n, cls / n
 
     def _plan_speed(self, out: dict, targets: dict, dev: torch.device) -> torch.Tensor:
-        """Smooth L1 (m) between the speed head's progress along the chosen path and the
-        distance the expert drove by each step, over valid steps; hard-example weights as
-        for planning."""
+        """The speed head's loss (speed_profile.progress_loss), hard-example weights as for planning."""
         progress = out["plan_progress"]                                                  # (B, T)
         b, t = progress.shape
         target = torch.as_tensor(targets["ego_future"], dtype=torch.float32, device=dev).reshape(b, t, 2)
-        expert = arc_lengths(target)
         valid = targets.get("ego_future_valid")
         valid = (torch.ones(b, t, dtype=torch.bool, device=dev) if valid is None
                  else torch.as_tensor(valid, dtype=torch.bool, device=dev).reshape(b, t))
-        # a step counts only if every step up to it is valid (the distance is cumulative)
-        valid = valid.long().cumprod(dim=-1).bool()
-        weight = valid.to(progress.dtype)
-        if targets.get("plan_weight") is not None:
-            hard = torch.as_tensor(targets["plan_weight"], dtype=progress.dtype, device=dev)
-            weight = weight * hard.reshape(b, 1)
-        per_step = F.smooth_l1_loss(progress, expert, reduction="none")
-        return (per_step * weight).sum() / weight.sum().clamp(min=1.0)
+        weight = targets.get("plan_weight")
+        if weight is not None:
+            weight = torch.as_tensor(weight, dtype=progress.dtype, device=dev)
+        return progress_loss(progress, target, valid, weight)
 
     def _plan(self, out: dict, targets: dict, dev: torch.device) -> tuple[torch.Tensor, ...]:
         if "ego_future" not in targets:

@@ -9,8 +9,8 @@ scene the way a car-following rule does: each detected agent's position and pred
 motion in the frame of the chosen path (how far along it, how far to the side), its
 confidence and class, and the ego's speed. Everything it reads is the model's own output,
 detached (no ground truth at run time, no hand-set rule): when to slow down is learned by
-imitation. It can only slow a plan down (factors in (0, 1] of the path's own progress),
-keeping the path's shape. This testbed's addition, not the paper's;
+imitation. It can only slow a plan down (where its distance is shorter than the path's
+own), keeping the path's shape. This testbed's addition, not the paper's;
 `BridgeADConfig.plan_speed_head`.
 
 Shapes: B streams, N agents, T plan steps (0.5 s apart), P = T + 1 points per agent
@@ -30,6 +30,7 @@ STILL_M = 0.5          # a path shorter than this (ego standing) points straight
 S_SCALE_M = 20.0       # feature scales: along the path, to the side, speeds
 D_SCALE_M = 3.0
 V_SCALE_MPS = 10.0
+STEP_SCALE_M = 5.0     # a unit softplus output per 0.5 s step: 10 m/s
 
 
 def arc_lengths(path: torch.Tensor) -> torch.Tensor:
@@ -84,15 +85,49 @@ def retime(path: torch.Tensor, progress: torch.Tensor) -> torch.Tensor:
     return line.gather(1, idx - 1) + frac * (line.gather(1, idx) - line.gather(1, idx - 1))
 
 
-class SpeedProfileHead(nn.Module):
-    """Per-step factors f_t in (0, 1] of the chosen path's own progress, from the agents in
-    that path's frame (a shared MLP per agent, conditioned on the ego features, then the
-    maximum over agents) and the ego features (speed, command, the path's progress).
-    f = sigmoid(z), z's bias starting at Z_START with zero weights: an untrained head keeps
-    88 % of the path's progress. (A start nearer 1 leaves the factor in sigmoid's flat
-    tail, where it hardly learns: measured with exp(-softplus(z)) from z = -6.)"""
+def head_inputs(path: torch.Tensor, speed: torch.Tensor, command: torch.Tensor, boxes: torch.Tensor,
+                motion_offsets: torch.Tensor, motion_scores: torch.Tensor, confidence: torch.Tensor,
+                classes: torch.Tensor, agent_valid: torch.Tensor | None) -> dict[str, torch.Tensor]:
+    """The head's keyword inputs from the model's outputs, detached: path (B, T, 2) the
+    chosen mode, speed (B,), command (B,), boxes (B, N, 9) decoded, motion_offsets
+    (B, N, M, T_mot, 2), motion_scores (B, N, M), confidence and classes (B, N);
+    agent_valid (B, N) bool with the same count per row (the ego's top-k), or None (all).
+    Only the valid agents are kept (K of them), each with its most likely predicted path."""
+    t = path.shape[1]
+    best = motion_scores.detach().argmax(dim=-1)                                         # (B, N)
+    idx = best[:, :, None, None, None].expand(-1, -1, 1, t, 2)
+    future = motion_offsets.detach()[..., :t, :].gather(2, idx).squeeze(2) + boxes[:, :, None, :2]
+    agents = {"agent_xy": boxes[..., :2], "agent_future": future, "agent_velocity": boxes[..., 7:9],
+              "agent_size": boxes[..., 3:5], "confidence": confidence, "classes": classes}
+    if agent_valid is not None:
+        keep = agent_valid.nonzero()[:, 1].reshape(agent_valid.shape[0], -1)             # (B, K)
+        agents = {k: v.gather(1, keep.reshape(*keep.shape, *([1] * (v.dim() - 2))).expand(
+            *keep.shape, *v.shape[2:])) for k, v in agents.items()}
+    inputs = {"path": path, "speed": speed, "command": command, **agents}
+    return {k: v.detach() for k, v in inputs.items()}
 
-    Z_START = 2.0
+
+def progress_loss(progress: torch.Tensor, ego_future: torch.Tensor, valid: torch.Tensor,
+                  weight: torch.Tensor | None = None) -> torch.Tensor:
+    """Smooth L1 (m) between the head's progress (B, T) and the distance the expert drove
+    along its future (B, T, 2) by each step, over the steps whose every step up to them is
+    valid (B, T) (the distance is cumulative); weight (B,) per-frame factors or None."""
+    valid = valid.long().cumprod(dim=-1).bool()
+    w = valid.to(progress.dtype)
+    if weight is not None:
+        w = w * weight.to(progress.dtype).reshape(-1, 1)
+    per_step = F.smooth_l1_loss(progress, arc_lengths(ego_future), reduction="none")
+    return (per_step * w).sum() / w.sum().clamp(min=1.0)
+
+
+class SpeedProfileHead(nn.Module):
+    """The distance (m) the ego should have driven along the chosen path by each plan step,
+    from the agents in that path's frame (a shared MLP per agent, conditioned on the ego
+    features, then the maximum over agents) and the ego features (speed, command, the
+    path's own progress). Step increments are softplus outputs, so the distance never
+    decreases. It is trained against the expert's distance uncapped (a factor of the
+    path's progress, capped at 1, saturated: measured, the frames where the chosen mode is
+    slower than the expert drove it to 1 and it never came back); `slowed` applies it."""
 
     def __init__(self, t_plan: int, num_classes: int, num_commands: int, hidden: int) -> None:
         super().__init__()
@@ -103,22 +138,20 @@ class SpeedProfileHead(nn.Module):
         ego_dims = 1 + num_commands + t_plan
         self.agent = mlp(agent_dims + ego_dims, hidden, hidden)
         self.out = mlp(hidden + ego_dims, hidden, t_plan)
-        nn.init.zeros_(self.out[-1].weight)
-        nn.init.constant_(self.out[-1].bias, self.Z_START)
 
     def forward(self, path: torch.Tensor, speed: torch.Tensor, command: torch.Tensor,
                 agent_xy: torch.Tensor, agent_future: torch.Tensor, agent_velocity: torch.Tensor,
                 agent_size: torch.Tensor, confidence: torch.Tensor, classes: torch.Tensor,
-                agent_valid: torch.Tensor | None) -> torch.Tensor:
+                agent_valid: torch.Tensor | None = None) -> torch.Tensor:
         """path (B, T, 2) chosen plan; speed (B,) m/s; command (B,); agent_xy (B, N, 2);
         agent_future (B, N, T, 2) predicted centres; agent_velocity (B, N, 2) m/s;
         agent_size (B, N, 2) length, width; confidence (B, N); classes (B, N);
-        agent_valid (B, N) bool or None (all) -> progress (B, T) m, at most the path's own."""
+        agent_valid (B, N) bool or None (all) -> progress (B, T) m, non-decreasing.
+        (head_inputs builds these from the model's outputs.)"""
         path, speed = path.detach(), speed.detach()
         b, n = agent_xy.shape[:2]
-        mode_s = arc_lengths(path)                                                       # (B, T)
         commands = F.one_hot(command.long(), self.num_commands).to(path)
-        ego = torch.cat([(speed / V_SCALE_MPS)[:, None], commands, mode_s / S_SCALE_M], dim=-1)   # (B, E)
+        ego = torch.cat([(speed / V_SCALE_MPS)[:, None], commands, arc_lengths(path) / S_SCALE_M], dim=-1)
         points = torch.cat([agent_xy[:, :, None], agent_future], dim=2).detach()         # (B, N, P, 2)
         s, d = path_coordinates(points, path)
         agents = torch.cat([s / S_SCALE_M, d / D_SCALE_M, confidence.detach()[..., None],
@@ -130,6 +163,10 @@ class SpeedProfileHead(nn.Module):
         pooled = h.amax(dim=1)
         pooled = torch.where(torch.isfinite(pooled), pooled, torch.zeros_like(pooled))   # no agent: zeros
         z = self.out(torch.cat([pooled, ego], dim=-1))                                   # (B, T)
-        factor = torch.sigmoid(z)
-        steps = torch.diff(mode_s, dim=-1, prepend=torch.zeros_like(mode_s[:, :1]))
-        return (factor * steps).cumsum(dim=-1)
+        return (STEP_SCALE_M * F.softplus(z)).cumsum(dim=-1)
+
+
+def slowed(path: torch.Tensor, progress: torch.Tensor) -> torch.Tensor:
+    """The path (B, T, 2) driven at the head's progress (B, T) where that is slower than
+    its own, its own progress elsewhere: the head only ever slows a plan down."""
+    return retime(path, torch.minimum(progress, arc_lengths(path)))

@@ -17,7 +17,7 @@ import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from bridgead.data.format import ShardError, shard_paths, verify_shard, write_scene
+from bridgead.data.format import ShardError, file_sha256, shard_paths, verify_shard, write_scene
 
 
 @dataclass(frozen=True)
@@ -57,9 +57,7 @@ _MANIFEST_DEFAULTS = {"late_reaction": False, "learner": None}
 def _file_digest(path: Path) -> str:
     """SHA-256 of a file (a learner checkpoint, checked by _check_learner first: a dataset
     is tied to the model that drove it)."""
-    import hashlib
-
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    return file_sha256(Path(path))
 
 
 def _check_manifest(opts: GenerateOptions) -> None:

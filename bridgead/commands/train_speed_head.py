@@ -1,0 +1,52 @@
+"""`bridgead train-speed-head --data DIR [DIR ...] --checkpoint CKPT --out CKPT`.
+
+Adds the learned speed-profile head (bridgead.model.speed_profile) to a trained model:
+the model plays every scene once with its weights frozen, the head's inputs are cached
+(bridgead.training.speed_head), and the head is fitted on them. The input checkpoint is
+never modified; rerunning after an interruption reuses the cached scenes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--data", type=Path, nargs="+", required=True,
+                        help="dataset directories from `bridgead datagen` (several are used together)")
+    parser.add_argument("--checkpoint", type=Path, required=True, help="the trained model (kept frozen)")
+    parser.add_argument("--out", type=Path, required=True, help="output checkpoint: the model with the head")
+    parser.add_argument("--cache", type=Path, default=None,
+                        help="where the head's inputs are cached per scene (default: OUT.speed-cache)")
+    parser.add_argument("--steps", type=int, default=8000)
+    parser.add_argument("--batch-size", type=int, default=64, help="cached frames per step")
+    parser.add_argument("--lr", type=float, default=1e-3)
+    parser.add_argument("--weight-decay", type=float, default=1e-3)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--workers", type=int, default=2, help="processes playing scenes through the model")
+    parser.add_argument("--threads", type=int, default=None, help="torch CPU threads per process")
+    parser.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
+
+
+def main(args: argparse.Namespace) -> int:
+    from bridgead.training.speed_head import SpeedHeadOptions, train_speed_head
+
+    cache = args.cache if args.cache is not None else Path(str(args.out) + ".speed-cache")
+    try:
+        opts = SpeedHeadOptions(data=tuple(args.data), checkpoint=args.checkpoint, out=args.out, cache=cache,
+                                steps=args.steps, batch_size=args.batch_size, lr=args.lr,
+                                weight_decay=args.weight_decay, seed=args.seed, workers=args.workers,
+                                threads=args.threads).validate()
+        summary = train_speed_head(opts)
+    except (FileNotFoundError, ValueError, FloatingPointError) as exc:
+        print(f"bridgead train-speed-head: {exc}", file=sys.stderr)
+        return 2
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(f"speed head fitted on {summary['frames']} frames (loss {summary['loss_start']:.3f} -> "
+              f"{summary['loss_end']:.3f}); checkpoint {summary['out']}", file=sys.stderr)
+    return 0

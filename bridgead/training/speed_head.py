@@ -1,0 +1,245 @@
+"""Fit the speed-profile head (bridgead.model.speed_profile) on a frozen model's outputs.
+
+The head reads only detached outputs of the rest of the model, so it is trained after
+it, as a third stage: the frozen model plays every scene once, as in open-loop
+evaluation (batch 1, memory reset at each scene start), the head's inputs and the
+expert's future are cached per scene, and the head is then fitted on random minibatches
+of cached frames, many passes over them. Measured on this 2-core machine: one forward of
+the whole model per frame runs at about 15 frames/s per core, so the end-to-end trainer
+at batch 4 sees about 20k frames in 20 minutes, while the cached fit takes 8,000 steps of
+64 frames in under a minute; at 20k frames the head overfitted the threat scenes and
+braked in normal driving (docs/training.md, "Speed-profile head").
+
+Cache: CACHE/<first 16 hex of the checkpoint's SHA-256>/<first 24 hex of the shard's
+SHA-256>.npz, one file per scene, written atomically; a run resumes where the last one
+stopped, and a cache file that does not load is recomputed with a warning.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import sys
+import time
+import warnings
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from bridgead.data.format import atomic_write_bytes, file_sha256, list_shards, read_scene
+
+# Per-frame arrays of a cache file: the head's inputs (speed_profile.head_inputs) and targets.
+INPUT_KEYS = ("path", "speed", "command", "agent_xy", "agent_future", "agent_velocity", "agent_size",
+              "confidence", "classes")
+TARGET_KEYS = ("ego_future", "ego_future_valid")
+
+
+@dataclass(frozen=True)
+class SpeedHeadOptions:
+    data: tuple[Path, ...]
+    checkpoint: Path
+    out: Path
+    cache: Path
+    steps: int = 8000
+    batch_size: int = 64
+    lr: float = 1e-3
+    weight_decay: float = 1e-3
+    seed: int = 0
+    workers: int = 2
+    threads: int | None = None
+
+    def validate(self) -> SpeedHeadOptions:
+        problems = []
+        if not self.data:
+            problems.append("no data directory given")
+        if self.steps < 1 or self.batch_size < 1:
+            problems.append(f"steps ({self.steps}) and batch size ({self.batch_size}) must be >= 1")
+        if not (self.lr > 0 and math.isfinite(self.lr)) or not self.weight_decay >= 0:
+            problems.append(f"lr {self.lr} must be > 0 and weight decay {self.weight_decay} >= 0")
+        if self.workers < 1:
+            problems.append(f"workers must be >= 1, got {self.workers}")
+        if self.out.resolve() == self.checkpoint.resolve():
+            problems.append(f"--out {self.out} is the input checkpoint (write the result elsewhere)")
+        if problems:
+            raise ValueError("; ".join(problems))
+        return self
+
+
+# --- collection (one process per worker; the model is loaded once per process) -------------
+_worker_model = None
+
+
+def _init_worker(checkpoint: str, threads: int) -> None:
+    global _worker_model
+    from bridgead.model.checkpoint import load_checkpoint
+
+    torch.set_num_threads(threads)
+    _worker_model, _ = load_checkpoint(checkpoint, None, "cpu")
+
+
+def scene_arrays(model, frames: list) -> dict[str, np.ndarray]:
+    """Play one scene's frames through the frozen model; the head's inputs and targets per
+    frame, stacked (F, ...)."""
+    from bridgead.data.batching import frames_to_batch
+    from bridgead.model.bridgead import top_k_mask
+    from bridgead.model.speed_profile import head_inputs
+
+    cfg = model.config
+    rows: dict[str, list[np.ndarray]] = {k: [] for k in INPUT_KEYS + TARGET_KEYS}
+    model.reset_memory()
+    with torch.no_grad():
+        for frame in frames:
+            size = (cfg.image_width, cfg.image_height)
+            inputs, _ = frames_to_batch([frame], size, cfg.ego_status_dim, "cpu")
+            out = model(**inputs)
+            found = head_inputs(out["plan_path"], inputs["ego_status"][:, 0].float(), out["command"],
+                                out["boxes"], out["motion_offsets"], out["motion_scores"], out["box_scores"],
+                                out["box_classes"], top_k_mask(out["box_scores"], cfg.agent_topk))
+            for key in INPUT_KEYS:
+                rows[key].append(found[key][0].numpy())
+            rows["ego_future"].append(np.asarray(frame.ego_future, np.float32))
+            rows["ego_future_valid"].append(np.asarray(frame.ego_future_valid, bool))
+    return {k: np.stack(v) for k, v in rows.items()}
+
+
+def _collect_scene(task: tuple[str, str]) -> str:
+    shard, target = task
+    arrays = scene_arrays(_worker_model, read_scene(Path(shard), verify=True))
+    buffer = io.BytesIO()
+    np.savez(buffer, **arrays)
+    atomic_write_bytes(Path(target), lambda fh: fh.write(buffer.getvalue()))
+    return target
+
+
+def load_cached(path: Path) -> dict[str, np.ndarray] | None:
+    """A cache file's arrays, or None (with a warning) when it is unreadable or incomplete."""
+    try:
+        with np.load(path) as data:
+            arrays = {k: data[k] for k in INPUT_KEYS + TARGET_KEYS}
+    except Exception as exc:            # a truncated or foreign file: recompute it
+        warnings.warn(f"{path}: unreadable speed-head cache file ({exc}); recomputing it", stacklevel=2)
+        return None
+    if len({len(v) for v in arrays.values()}) != 1:
+        warnings.warn(f"{path}: cache arrays of different lengths; recomputing it", stacklevel=2)
+        return None
+    return arrays
+
+
+def collect(opts: SpeedHeadOptions, progress: bool = True) -> tuple[dict[str, np.ndarray], float]:
+    """Every frame's head inputs and targets, from the cache where present (computed and
+    cached otherwise); returns (arrays stacked over all frames, seconds spent computing)."""
+    digest = file_sha256(opts.checkpoint)
+    cache_dir = opts.cache / digest[:16]
+    cache_dir.mkdir(parents=True, exist_ok=True)
+    shards = []
+    for root in opts.data:
+        found = list_shards(root)
+        if not found:
+            raise FileNotFoundError(f"no intact scene shards (scene_*.npz with sidecar) under {root}")
+        shards += found
+    targets = [cache_dir / f"{meta['sha256'][:24]}.npz" for _, meta in shards]
+    loaded: dict[int, dict[str, np.ndarray]] = {}
+    for i, target in enumerate(targets):
+        if target.exists():
+            arrays = load_cached(target)
+            if arrays is not None:
+                loaded[i] = arrays
+    todo = [i for i in range(len(shards)) if i not in loaded]
+    t0 = time.perf_counter()
+    if todo:
+        bar = None
+        if progress:
+            from tqdm import tqdm
+            bar = tqdm(total=len(todo), desc="speed-head inputs", unit="scene", file=sys.stderr,
+                       dynamic_ncols=True)
+        threads = opts.threads or 1
+        tasks = [(str(shards[i][0]), str(targets[i])) for i in todo]
+        with ProcessPoolExecutor(max_workers=min(opts.workers, len(tasks)), initializer=_init_worker,
+                                 initargs=(str(opts.checkpoint), threads)) as pool:
+            for _ in pool.map(_collect_scene, tasks):
+                if bar is not None:
+                    bar.update(1)
+        if bar is not None:
+            bar.close()
+        for i in todo:
+            arrays = load_cached(targets[i])
+            if arrays is None:
+                raise RuntimeError(f"{targets[i]}: just written, but does not load")
+            loaded[i] = arrays
+    parts = [loaded[i] for i in range(len(shards))]
+    stacked = {k: np.concatenate([p[k] for p in parts]) for k in INPUT_KEYS + TARGET_KEYS}
+    return stacked, time.perf_counter() - t0
+
+
+# --- fitting --------------------------------------------------------------------------------
+def fit(head: torch.nn.Module, arrays: dict[str, np.ndarray], opts: SpeedHeadOptions,
+        progress: bool = True) -> list[float]:
+    """Fit `head` on random minibatches of the cached frames (AdamW, cosine schedule, no
+    warm-up: the head is small and starts from scratch); returns the per-step losses."""
+    from bridgead.model.speed_profile import progress_loss
+    from bridgead.training.schedule import lr_factor
+
+    data = {k: torch.as_tensor(v) for k, v in arrays.items()}
+    n = len(data["speed"])
+    generator = torch.Generator().manual_seed(opts.seed)
+    optimizer = torch.optim.AdamW(head.parameters(), lr=opts.lr, weight_decay=opts.weight_decay)
+    losses = []
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=opts.steps, desc="speed-head fit", file=sys.stderr, dynamic_ncols=True)
+    head.train()
+    for step in range(opts.steps):
+        for group in optimizer.param_groups:
+            group["lr"] = opts.lr * lr_factor(step, opts.steps, 0)
+        idx = torch.randint(0, n, (opts.batch_size,), generator=generator)
+        batch = {k: v[idx] for k, v in data.items()}
+        predicted = head(**{k: batch[k].float() if batch[k].is_floating_point() else batch[k]
+                            for k in INPUT_KEYS})
+        loss = progress_loss(predicted, batch["ego_future"].float(), batch["ego_future_valid"].bool())
+        if not torch.isfinite(loss):
+            raise FloatingPointError(f"non-finite speed-head loss at step {step}")
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+        losses.append(float(loss.detach()))
+        if bar is not None:
+            bar.update(1)
+            if step % 100 == 0:
+                bar.set_postfix(loss=f"{np.mean(losses[-100:]):.3f}")
+    if bar is not None:
+        bar.close()
+    head.eval()
+    return losses
+
+
+def train_speed_head(opts: SpeedHeadOptions, progress: bool = True) -> dict:
+    """Collect (or reuse) the cached inputs, fit a new head, and write the frozen model
+    with it to opts.out; returns a summary."""
+    from bridgead.model.bridgead import BridgeAD
+    from bridgead.model.checkpoint import load_checkpoint, save_checkpoint
+
+    opts.validate()
+    if opts.threads:
+        torch.set_num_threads(opts.threads)
+    frozen, meta = load_checkpoint(opts.checkpoint, None, "cpu")     # a clear error before any work
+    arrays, collect_s = collect(opts, progress)
+    torch.manual_seed(opts.seed)
+    model = BridgeAD(frozen.config.replace(plan_speed_head=True))
+    missing = model.load_state_dict(frozen.state_dict(), strict=False)
+    if missing.unexpected_keys or any(not k.startswith("speed_profile.") for k in missing.missing_keys):
+        raise ValueError(f"{opts.checkpoint}: weights do not match the model with a speed head")
+    t0 = time.perf_counter()
+    losses = fit(model.speed_profile, arrays, opts, progress)
+    fit_s = time.perf_counter() - t0
+    window = max(1, min(100, opts.steps // 4))          # loss means over the first / last steps
+    summary = {"checkpoint": str(opts.checkpoint), "checkpoint_sha256": file_sha256(opts.checkpoint),
+               "data": [str(d) for d in opts.data], "frames": int(len(arrays["speed"])), "steps": opts.steps,
+               "batch_size": opts.batch_size, "lr": opts.lr, "weight_decay": opts.weight_decay,
+               "seed": opts.seed, "loss_window": window, "loss_start": float(np.mean(losses[:window])),
+               "loss_end": float(np.mean(losses[-window:])), "collect_s": collect_s, "fit_s": fit_s}
+    save_checkpoint(opts.out, model, {**meta, "speed_head": summary})
+    return {"out": str(opts.out), **summary}

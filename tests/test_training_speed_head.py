@@ -1,0 +1,116 @@
+"""`bridgead train-speed-head`: cached inputs of a frozen model, the fit, the checkpoint, refusals."""
+
+import json
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from pipeline_data import tiny_checkpoint, tiny_dataset
+
+from bridgead.cli import main as cli_main
+from bridgead.model.checkpoint import load_checkpoint, read_checkpoint
+from bridgead.training.speed_head import INPUT_KEYS, SpeedHeadOptions, collect, train_speed_head
+
+
+@pytest.fixture(scope="module")
+def pipeline():
+    return tiny_dataset(), tiny_checkpoint()
+
+
+def _options(pipeline, tmp_path: Path, **changes) -> SpeedHeadOptions:
+    data, ckpt = pipeline
+    base = dict(data=(data,), checkpoint=ckpt, out=tmp_path / "speed.pt", cache=tmp_path / "cache",
+                steps=30, batch_size=8, lr=3e-3, workers=1, threads=1)
+    base.update(changes)
+    return SpeedHeadOptions(**base)
+
+
+def test_the_head_is_fitted_on_the_frozen_model_and_the_rest_is_unchanged(pipeline, tmp_path):
+    data, ckpt = pipeline
+    opts = _options(pipeline, tmp_path)
+    before = ckpt.read_bytes()
+    summary = train_speed_head(opts, progress=False)
+    assert ckpt.read_bytes() == before                                       # the input is never modified
+    assert summary["frames"] == 12 and summary["loss_end"] < summary["loss_start"]
+    model, meta = load_checkpoint(opts.out)
+    frozen, _ = load_checkpoint(ckpt)
+    assert model.config.plan_speed_head
+    assert meta["speed_head"]["checkpoint_sha256"] == summary["checkpoint_sha256"]
+    frozen_state = frozen.state_dict()
+    for key, value in model.state_dict().items():
+        if not key.startswith("speed_profile."):
+            assert torch.equal(value, frozen_state[key]), key
+    # Same seed, same cache: the same head (and the cache was reused, not recomputed).
+    cached = sorted((opts.cache).rglob("*.npz"))
+    assert len(cached) == 2
+    stamps = [p.stat().st_mtime_ns for p in cached]
+    again = train_speed_head(_options(pipeline, tmp_path, out=tmp_path / "again.pt"), progress=False)
+    assert [p.stat().st_mtime_ns for p in cached] == stamps
+    assert again["loss_end"] == summary["loss_end"]
+    a = read_checkpoint(opts.out)["model"]
+    b = read_checkpoint(tmp_path / "again.pt")["model"]
+    assert all(torch.equal(a[k], b[k]) for k in a if k.startswith("speed_profile."))
+
+
+def test_cached_inputs_are_what_the_model_gives_its_own_head(pipeline, tmp_path):
+    """The cache holds, frame by frame, exactly what a model with the head feeds it."""
+    arrays, _ = collect(_options(pipeline, tmp_path), progress=False)
+    opts = _options(pipeline, tmp_path)
+    train_speed_head(opts, progress=False)
+    model, _ = load_checkpoint(opts.out)
+    from bridgead.data.batching import frames_to_batch
+    from bridgead.data.stream import SceneDataset
+
+    seen = {}
+    model.speed_profile.register_forward_hook(lambda _m, _a, kwargs, _o: seen.update(kwargs),
+                                              with_kwargs=True)
+    cfg = model.config
+    frame = SceneDataset(pipeline[0]).scene(0)[0]
+    model.reset_memory()
+    with torch.no_grad():
+        model(**frames_to_batch([frame], (cfg.image_width, cfg.image_height), cfg.ego_status_dim, "cpu")[0])
+    for key in INPUT_KEYS:
+        assert np.allclose(seen[key][0].numpy(), arrays[key][0], atol=1e-5), key
+
+
+def test_a_damaged_cache_file_is_recomputed_with_a_warning(pipeline, tmp_path):
+    opts = _options(pipeline, tmp_path)
+    first, _ = collect(opts, progress=False)
+    victim = sorted(opts.cache.rglob("*.npz"))[0]
+    victim.write_bytes(b"not an npz")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        again, _ = collect(opts, progress=False)
+    assert any("recomputing" in str(w.message) for w in caught)
+    assert all(np.array_equal(first[k], again[k]) for k in first)
+
+
+def test_bad_options_are_refused_before_anything_is_written(pipeline, tmp_path, capsys):
+    data, ckpt = pipeline
+    with pytest.raises(ValueError, match="input checkpoint"):
+        _options(pipeline, tmp_path, out=ckpt).validate()
+    with pytest.raises(ValueError, match="steps"):
+        _options(pipeline, tmp_path, steps=0).validate()
+    rc = cli_main(["train-speed-head", "--data", str(data), "--checkpoint", str(tmp_path / "nope.pt"),
+                   "--out", str(tmp_path / "o.pt")])
+    assert rc == 2 and "does not exist" in capsys.readouterr().err
+    assert not (tmp_path / "o.pt").exists() and not (tmp_path / "o.pt.speed-cache").exists()
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    rc = cli_main(["train-speed-head", "--data", str(empty), "--checkpoint", str(ckpt),
+                   "--out", str(tmp_path / "o.pt")])
+    assert rc == 2 and "no intact scene shards" in capsys.readouterr().err
+    assert not (tmp_path / "o.pt").exists()
+
+
+def test_the_command_writes_the_checkpoint_and_a_json_summary(pipeline, tmp_path, capsys):
+    data, ckpt = pipeline
+    rc = cli_main(["train-speed-head", "--data", str(data), "--checkpoint", str(ckpt), "--out",
+                   str(tmp_path / "cli.pt"), "--steps", "5", "--batch-size", "4", "--workers", "1",
+                   "--threads", "1", "--json"])
+    assert rc == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["steps"] == 5 and Path(summary["out"]).exists()
+    assert (tmp_path / "cli.pt.speed-cache").is_dir()
