@@ -9,11 +9,11 @@ from bridgead.model.config import get_config
 from bridgead.model.speed_profile import (
     SpeedProfileHead,
     arc_lengths,
+    drive_along,
     head_inputs,
     path_coordinates,
     progress_loss,
     retime,
-    slowed,
 )
 
 T = 6
@@ -68,14 +68,14 @@ def _agents(b: int = 1):
                 classes=torch.zeros(b, 2, dtype=torch.long))
 
 
-def test_head_learns_to_stop_for_an_agent_in_the_path_and_only_slows_the_plan():
+def test_head_learns_to_stop_for_an_agent_in_the_path():
     torch.manual_seed(0)
     head = SpeedProfileHead(T, 6, 3, 16)
     path = _straight(10.0)
     speed, command = torch.tensor([10.0]), torch.tensor([2])
     start = head(path, speed, command, agent_valid=None, **_agents())
     assert start.shape == (1, T)
-    assert bool((start[:, 1:] >= start[:, :-1]).all())                                 # never backwards
+    assert torch.allclose(start, arc_lengths(path), atol=1e-4)        # untrained: the path's own distances
     # Fit it to stop short of the stopped car when it is in the lane, to drive on when only
     # the far agent is visible: the same head must tell the two scenes apart.
     stop_target = torch.tensor([[4.0, 7.0, 8.5, 9.0, 9.0, 9.0]])
@@ -94,10 +94,16 @@ def test_head_learns_to_stop_for_an_agent_in_the_path_and_only_slows_the_plan():
         drive = head(path, speed, command, agent_valid=hidden_car, **_agents())
         nobody = head(path, speed, command, agent_valid=torch.zeros(1, 2, dtype=torch.bool), **_agents())
     assert float(stop[0, -1]) < 11.0 and float(drive[0, -1]) > 27.0
+    assert bool((torch.diff(stop) >= 0).all())                                         # never backwards
     assert torch.isfinite(nobody).all()
-    # Applied to the path it only ever slows it down.
-    assert torch.allclose(slowed(path, drive + 5.0), path, atol=1e-5)
-    assert torch.allclose(arc_lengths(slowed(path, stop)), stop, atol=1e-4)
+    # Driven along the path: the stop is the path's first 9 m, a longer distance goes on
+    # straight past the path's end.
+    assert torch.allclose(arc_lengths(drive_along(path, stop)), stop, atol=1e-4)
+    farther = drive_along(path, arc_lengths(path) + 5.0)
+    assert torch.allclose(farther, path + torch.tensor([5.0, 0.0]), atol=1e-4)
+    turn = _left_turn()
+    past = drive_along(turn, arc_lengths(turn) + 3.0)[0, -1]                 # 3 m on along +y
+    assert torch.allclose(past, turn[0, -1] + torch.tensor([0.0, 3.0]), atol=1e-4)
 
 
 def test_model_with_the_speed_head_retimes_the_chosen_mode_and_trains_only_the_head():
@@ -109,7 +115,7 @@ def test_model_with_the_speed_head_retimes_the_chosen_mode_and_trains_only_the_h
         out = model(**inputs)
     path, progress = out["plan_path"], out["plan_progress"]
     assert progress.shape == (2, cfg.t_plan)
-    assert torch.allclose(out["plan"], slowed(path, progress), atol=1e-5)
+    assert torch.allclose(out["plan"], drive_along(path, progress), atol=1e-5)
     chosen = out["plan_modes"][torch.arange(2), out["plan_mode_index"]]
     assert torch.allclose(path, chosen)                                                # shape from the mode
     # The loss: a plan_speed term against the expert's distance, whose gradient reaches the

@@ -24,7 +24,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--steps", type=int, default=8000)
     parser.add_argument("--batch-size", type=int, default=64, help="cached frames per step")
     parser.add_argument("--lr", type=float, default=1e-3)
-    parser.add_argument("--weight-decay", type=float, default=1e-3)
+    parser.add_argument("--weight-decay", type=float, default=0.3,
+                        help="AdamW weight decay; it pulls the head towards the mode's own timing "
+                             "(docs/training.md)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--workers", type=int, default=2, help="processes playing scenes through the model")
     parser.add_argument("--threads", type=int, default=None, help="torch CPU threads per process")

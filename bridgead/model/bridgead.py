@@ -26,7 +26,7 @@ from bridgead.model.losses import BridgeADLoss
 from bridgead.model.mapping import MapDecoder
 from bridgead.model.memory import MemoryQueue
 from bridgead.model.motion_planning import AgentInteraction, Mot2DetFusion, MotionModule, PlanningModule
-from bridgead.model.speed_profile import SpeedProfileHead, head_inputs, slowed
+from bridgead.model.speed_profile import SpeedProfileHead, drive_along, head_inputs
 
 # Rough scales of speed (m/s), yaw rate (rad/s), accelerations (m/s^2) so the ego MLP sees O(1) inputs.
 EGO_STATUS_SCALE = (10.0, 0.5, 3.0, 3.0)
@@ -193,7 +193,7 @@ class BridgeAD(nn.Module):
                                  motion_offsets, motion_scores, confidence.values, confidence.indices,
                                  agent_valid)
             progress = self.speed_profile(**inputs)
-            plan = slowed(path.detach(), progress)
+            plan = drive_along(path.detach(), progress)
         return {
             "det": det_outputs,                        # per layer: anchor (B, N, 11), cls (B, N, classes)
             "boxes": geo.decode_boxes(anchor),         # (B, N, 9) x y z l w h yaw vx vy

@@ -9,9 +9,9 @@ scene the way a car-following rule does: each detected agent's position and pred
 motion in the frame of the chosen path (how far along it, how far to the side), its
 confidence and class, and the ego's speed. Everything it reads is the model's own output,
 detached (no ground truth at run time, no hand-set rule): when to slow down is learned by
-imitation. It can only slow a plan down (where its distance is shorter than the path's
-own), keeping the path's shape. This testbed's addition, not the paper's;
-`BridgeADConfig.plan_speed_head`.
+imitation. The plan keeps the chosen mode's path and takes the head's timing along it
+(`drive_along`), the path extended straight past its end where the head drives farther.
+This testbed's addition, not the paper's; `BridgeADConfig.plan_speed_head`.
 
 Shapes: B streams, N agents, T plan steps (0.5 s apart), P = T + 1 points per agent
 (now and its T predicted positions), A agent features, E ego features, H hidden.
@@ -30,7 +30,8 @@ STILL_M = 0.5          # a path shorter than this (ego standing) points straight
 S_SCALE_M = 20.0       # feature scales: along the path, to the side, speeds
 D_SCALE_M = 3.0
 V_SCALE_MPS = 10.0
-STEP_SCALE_M = 5.0     # a unit softplus output per 0.5 s step: 10 m/s
+STEP_SCALE_M = 5.0     # a unit output changes a 0.5 s step by 5 m (10 m/s)
+SHARPNESS = 2.0        # softplus beta: steps longer than about 1 m pass through unchanged
 
 
 def arc_lengths(path: torch.Tensor) -> torch.Tensor:
@@ -40,12 +41,17 @@ def arc_lengths(path: torch.Tensor) -> torch.Tensor:
 
 
 def _polyline(path: torch.Tensor) -> torch.Tensor:
-    """(B, T, 2) -> (B, T + 2, 2): the origin, the waypoints, and a straight extension."""
+    """(B, T, 2) -> (B, T + 2, 2): the origin, the waypoints, and a straight extension
+    along the last step (the line from the origin to the end when the last step is
+    shorter than STILL_M, +x when that is too)."""
     end = path[:, -1]
-    length = end.norm(dim=-1, keepdim=True)
+    last = end - path[:, -2] if path.shape[1] > 1 else end
+    chord = end.norm(dim=-1, keepdim=True)
+    step = last.norm(dim=-1, keepdim=True)
     ahead = torch.zeros_like(end)
     ahead[:, 0] = 1.0
-    direction = torch.where(length > STILL_M, end / length.clamp(min=STILL_M), ahead)
+    direction = torch.where(chord > STILL_M, end / chord.clamp(min=STILL_M), ahead)
+    direction = torch.where(step > STILL_M, last / step.clamp(min=STILL_M), direction)
     origin = torch.zeros_like(path[:, :1])
     return torch.cat([origin, path, (end + EXTENSION_M * direction)[:, None]], dim=1)
 
@@ -124,10 +130,11 @@ class SpeedProfileHead(nn.Module):
     """The distance (m) the ego should have driven along the chosen path by each plan step,
     from the agents in that path's frame (a shared MLP per agent, conditioned on the ego
     features, then the maximum over agents) and the ego features (speed, command, the
-    path's own progress). Step increments are softplus outputs, so the distance never
-    decreases. It is trained against the expert's distance uncapped (a factor of the
-    path's progress, capped at 1, saturated: measured, the frames where the chosen mode is
-    slower than the expert drove it to 1 and it never came back); `slowed` applies it."""
+    path's own progress). Each step's increment is softplus(own step + 5 m x z): the
+    distance never decreases, and an untrained head (z = 0, zero-initialised last layer)
+    keeps the path's own timing, so it learns departures from the mode's speed. (A
+    factor of the path's progress capped at 1 saturated instead: measured, the frames
+    where the chosen mode is slower than the expert drove it to 1 and it never came back.)"""
 
     def __init__(self, t_plan: int, num_classes: int, num_commands: int, hidden: int) -> None:
         super().__init__()
@@ -138,6 +145,8 @@ class SpeedProfileHead(nn.Module):
         ego_dims = 1 + num_commands + t_plan
         self.agent = mlp(agent_dims + ego_dims, hidden, hidden)
         self.out = mlp(hidden + ego_dims, hidden, t_plan)
+        nn.init.zeros_(self.out[-1].weight)          # starts as the path's own distances
+        nn.init.zeros_(self.out[-1].bias)
 
     def forward(self, path: torch.Tensor, speed: torch.Tensor, command: torch.Tensor,
                 agent_xy: torch.Tensor, agent_future: torch.Tensor, agent_velocity: torch.Tensor,
@@ -163,10 +172,16 @@ class SpeedProfileHead(nn.Module):
         pooled = h.amax(dim=1)
         pooled = torch.where(torch.isfinite(pooled), pooled, torch.zeros_like(pooled))   # no agent: zeros
         z = self.out(torch.cat([pooled, ego], dim=-1))                                   # (B, T)
-        return (STEP_SCALE_M * F.softplus(z)).cumsum(dim=-1)
+        own = torch.diff(arc_lengths(path), dim=-1, prepend=torch.zeros_like(path[:, :1, 0]))   # (B, T)
+        return F.softplus(own + STEP_SCALE_M * z, beta=SHARPNESS).cumsum(dim=-1)
 
 
-def slowed(path: torch.Tensor, progress: torch.Tensor) -> torch.Tensor:
-    """The path (B, T, 2) driven at the head's progress (B, T) where that is slower than
-    its own, its own progress elsewhere: the head only ever slows a plan down."""
-    return retime(path, torch.minimum(progress, arc_lengths(path)))
+def drive_along(path: torch.Tensor, progress: torch.Tensor) -> torch.Tensor:
+    """The chosen path (B, T, 2) driven at the head's distances (B, T): its points at
+    those distances, the path extended straight past its end where they go farther.
+
+    Why not only ever slow the mode down: the modes' speed follows the current speed (the
+    cruising prior), so a plan that may only be slowed never speeds back up after a
+    slowdown; measured on campaigns/ncap.yaml, capping the head's distance at the mode's
+    left progress on the control runs at 0.87, letting it drive on gave 0.96."""
+    return retime(_polyline(path)[:, 1:], progress)

@@ -46,7 +46,7 @@ class SpeedHeadOptions:
     steps: int = 8000
     batch_size: int = 64
     lr: float = 1e-3
-    weight_decay: float = 1e-3
+    weight_decay: float = 0.3          # towards z = 0, the mode's own timing (docs/training.md)
     seed: int = 0
     workers: int = 2
     threads: int | None = None
