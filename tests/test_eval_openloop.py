@@ -269,10 +269,6 @@ def test_shipped_checkpoint_drives_on_at_about_the_ego_speed_on_an_empty_road():
     assert abs(last[-1, 1]) < 1.5                              # stays in its lane
 
 
-@pytest.mark.xfail(strict=True, reason="the shipped checkpoint (CPU-trained, see bridgead/checkpoints/"
-                   "MODEL_CARD.md) brakes for a stopped car only once it is about 5 m ahead: it scores "
-                   "its cruising mode highest until then, and no mode stops short of the car; "
-                   "remove this marker when a retrained one reacts at 15 m")
 def test_shipped_checkpoint_slows_or_swerves_for_a_stopped_car_ahead():
     from worlds import ActorSpec
 
