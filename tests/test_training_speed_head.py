@@ -52,6 +52,12 @@ def test_the_head_is_fitted_on_the_frozen_model_and_the_rest_is_unchanged(pipeli
     a = read_checkpoint(opts.out)["model"]
     b = read_checkpoint(tmp_path / "again.pt")["model"]
     assert all(torch.equal(a[k], b[k]) for k in a if k.startswith("speed_profile."))
+    # Refitting a model that has a head already starts from a fresh head: the same result.
+    refit = train_speed_head(_options(pipeline, tmp_path, checkpoint=opts.out, out=tmp_path / "refit.pt"),
+                             progress=False)
+    c = read_checkpoint(tmp_path / "refit.pt")["model"]
+    assert refit["loss_end"] == summary["loss_end"]
+    assert all(torch.equal(a[k], c[k]) for k in a)
 
 
 def test_cached_inputs_are_what_the_model_gives_its_own_head(pipeline, tmp_path):

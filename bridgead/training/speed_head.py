@@ -229,7 +229,10 @@ def train_speed_head(opts: SpeedHeadOptions, progress: bool = True) -> dict:
     arrays, collect_s = collect(opts, progress)
     torch.manual_seed(opts.seed)
     model = BridgeAD(frozen.config.replace(plan_speed_head=True))
-    missing = model.load_state_dict(frozen.state_dict(), strict=False)
+    # Everything but the head comes from the input; a head it may already have is not
+    # reused, so the fit always starts from the same fresh head.
+    frozen_state = {k: v for k, v in frozen.state_dict().items() if not k.startswith("speed_profile.")}
+    missing = model.load_state_dict(frozen_state, strict=False)
     if missing.unexpected_keys or any(not k.startswith("speed_profile.") for k in missing.missing_keys):
         raise ValueError(f"{opts.checkpoint}: weights do not match the model with a speed head")
     t0 = time.perf_counter()
