@@ -7,8 +7,8 @@ expert's future are cached per scene, and the head is then fitted on random mini
 of cached frames, many passes over them. Measured on this 2-core machine: one forward of
 the whole model per frame runs at about 15 frames/s per core, so the end-to-end trainer
 at batch 4 sees about 20k frames in 20 minutes, while the cached fit takes 8,000 steps of
-64 frames in under a minute; at 20k frames the head overfitted the threat scenes and
-braked in normal driving (docs/training.md, "Speed-profile head").
+64 frames in under a minute; fitted on 20k samples (5,000 steps of 4) the head braked
+in normal driving (docs/training.md, "The speed-profile head").
 
 Cache: CACHE/<first 16 hex of the checkpoint's SHA-256>/<first 24 hex of the shard's
 SHA-256>.npz, one file per scene, written atomically; a run resumes where the last one
@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from bridgead.data.format import atomic_write_bytes, file_sha256, list_shards, read_scene
+from bridgead.data.format import atomic_write_bytes, file_sha256, read_scene
 
 # Per-frame arrays of a cache file: the head's inputs (speed_profile.head_inputs) and targets.
 INPUT_KEYS = ("path", "speed", "command", "agent_xy", "agent_future", "agent_velocity", "agent_size",
@@ -131,15 +131,12 @@ def load_cached(path: Path) -> dict[str, np.ndarray] | None:
 def collect(opts: SpeedHeadOptions, progress: bool = True) -> tuple[dict[str, np.ndarray], float]:
     """Every frame's head inputs and targets, from the cache where present (computed and
     cached otherwise); returns (arrays stacked over all frames, seconds spent computing)."""
-    digest = file_sha256(opts.checkpoint)
-    cache_dir = opts.cache / digest[:16]
+    from bridgead.data.stream import SceneDataset
+
+    dataset = SceneDataset(opts.data)              # the intact scenes; errors for an empty directory
+    shards = list(zip(dataset.paths, dataset.meta, strict=True))
+    cache_dir = opts.cache / file_sha256(opts.checkpoint)[:16]
     cache_dir.mkdir(parents=True, exist_ok=True)
-    shards = []
-    for root in opts.data:
-        found = list_shards(root)
-        if not found:
-            raise FileNotFoundError(f"no intact scene shards (scene_*.npz with sidecar) under {root}")
-        shards += found
     targets = [cache_dir / f"{meta['sha256'][:24]}.npz" for _, meta in shards]
     loaded: dict[int, dict[str, np.ndarray]] = {}
     for i, target in enumerate(targets):
