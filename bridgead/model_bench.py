@@ -49,8 +49,10 @@ def _inputs(config, frame: int, device):
     }
 
 
-def measure(config_name: str, device: str, threads: int, frames: int, warmup: int) -> dict:
-    """Run in the subprocess: latency (ms) of `frames` warm frames, parameters, peak memory."""
+def measure(config_name: str, device: str, threads: int, frames: int, warmup: int,
+            speed_head: bool = False) -> dict:
+    """Run in the subprocess: latency (ms) of `frames` warm frames, parameters, peak memory
+    (speed_head: with the speed-profile head, as the shipped checkpoint has it)."""
     import resource
 
     import torch
@@ -60,7 +62,7 @@ def measure(config_name: str, device: str, threads: int, frames: int, warmup: in
 
     torch.set_num_threads(threads)
     torch.manual_seed(0)
-    config = get_config(config_name)
+    config = get_config(config_name, plan_speed_head=speed_head)
     model = BridgeAD(config).to(device).eval()
     cuda = device.startswith("cuda")
     times, cpu_times = [], []
@@ -135,11 +137,13 @@ def section(quick: bool) -> dict:
     load_before = os.getloadavg()[0]
     cpu = _run(f"measure('cpu', 'cpu', {CPU_THREADS}, {frames}, 3)")
     cpu1 = _run(f"measure('cpu', 'cpu', 1, {frames}, 3)")
+    shipped = _run(f"measure('cpu', 'cpu', {CPU_THREADS}, {frames}, 3, speed_head=True)")
     train = _run(f"train_step_ms(1, {3 if quick else 20})")
     paper = _run(f"measure('paper', 'cpu', {CPU_THREADS}, {paper_frames}, {paper_warmup})")
     figures: dict[str, object] = {
         "model_cpu_ms": round(cpu["ms_p50"], 2),
         "model_cpu_ms_1thread": round(cpu1["ms_p50"], 2),
+        "model_cpu_ms_speed_head": round(shipped["ms_p50"], 2),     # the shipped configuration
         "model_cpu_cputime_ms_1thread": round(cpu1["cpu_ms_p50"], 2),
         "model_cpu_train_step_ms_1thread": round(train["ms_p50"], 2),
         "model_cpu_train_step_cputime_ms": round(train["cpu_ms_p50"], 2),
