@@ -186,17 +186,18 @@ class BridgeAD(nn.Module):
         best = plan_scores.gather(1, group).argmax(dim=1)
         mode_index = group.gather(1, best[:, None]).squeeze(1)                           # (B,)
         plan = plan_modes[torch.arange(b, device=dev), mode_index]                       # (B, T_plan, 2)
+        boxes = geo.decode_boxes(anchor)                                                 # (B, N, 9)
         path, progress = plan, None
         if self.speed_profile is not None:
             # this testbed's learned speed profile along the chosen path (bridgead.model.speed_profile)
-            inputs = head_inputs(path, ego_status.to(dev).float()[:, 0], command, geo.decode_boxes(anchor),
+            inputs = head_inputs(path, ego_status.to(dev).float()[:, 0], command, boxes,
                                  motion_offsets, motion_scores, confidence.values, confidence.indices,
                                  agent_valid)
             progress = self.speed_profile(**inputs)
             plan = drive_along(path.detach(), progress)
         return {
             "det": det_outputs,                        # per layer: anchor (B, N, 11), cls (B, N, classes)
-            "boxes": geo.decode_boxes(anchor),         # (B, N, 9) x y z l w h yaw vx vy
+            "boxes": boxes,                            # (B, N, 9) x y z l w h yaw vx vy
             "box_scores": confidence.values,           # (B, N)
             "box_classes": confidence.indices,         # (B, N)
             "track_ids": track_ids,                    # (B, N), -1 = not (yet) tracked

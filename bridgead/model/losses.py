@@ -251,14 +251,19 @@ class BridgeADLoss:
         n = int(keep.sum())
         return reg / n, cls / n
 
-    def _plan_speed(self, out: dict, targets: dict, dev: torch.device) -> torch.Tensor:
-        """The speed head's loss (speed_profile.progress_loss), hard-example weights as for planning."""
-        progress = out["plan_progress"]                                                  # (B, T)
-        b, t = progress.shape
+    @staticmethod
+    def _ego_future(targets: dict, b: int, t: int, dev: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
+        """The expert's future (B, T, 2) and its validity (B, T) (all valid when not given)."""
         target = torch.as_tensor(targets["ego_future"], dtype=torch.float32, device=dev).reshape(b, t, 2)
         valid = targets.get("ego_future_valid")
         valid = (torch.ones(b, t, dtype=torch.bool, device=dev) if valid is None
                  else torch.as_tensor(valid, dtype=torch.bool, device=dev).reshape(b, t))
+        return target, valid
+
+    def _plan_speed(self, out: dict, targets: dict, dev: torch.device) -> torch.Tensor:
+        """The speed head's loss (speed_profile.progress_loss), hard-example weights as for planning."""
+        progress = out["plan_progress"]                                                  # (B, T)
+        target, valid = self._ego_future(targets, *progress.shape, dev)
         weight = targets.get("plan_weight")
         if weight is not None:
             weight = torch.as_tensor(weight, dtype=progress.dtype, device=dev)
@@ -273,10 +278,7 @@ class BridgeADLoss:
         idx = cmd[:, None] * modes + torch.arange(modes, device=dev)                    # (B, modes)
         pred = out["plan_modes"].gather(1, idx[..., None, None].expand(-1, -1, t, 2))     # (B, modes, T, 2)
         scores = out["plan_scores"].gather(1, idx)
-        target = torch.as_tensor(targets["ego_future"], dtype=torch.float32, device=dev).reshape(b, t, 2)
-        valid = targets.get("ego_future_valid")
-        valid = (torch.ones(b, t, dtype=torch.bool, device=dev) if valid is None
-                 else torch.as_tensor(valid, dtype=torch.bool, device=dev).reshape(b, t))
+        target, valid = self._ego_future(targets, b, t, dev)
         keep = valid.any(dim=-1)
         if not bool(keep.any()):
             zero = out["plan_modes"].sum() * 0.0

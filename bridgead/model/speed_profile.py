@@ -34,10 +34,15 @@ STEP_SCALE_M = 5.0     # a unit output changes a 0.5 s step by 5 m (10 m/s)
 SHARPNESS = 2.0        # softplus beta: steps longer than about 1 m pass through unchanged
 
 
+def step_lengths(path: torch.Tensor) -> torch.Tensor:
+    """(..., T, 2) waypoints from the origin -> (..., T) length of the step into each (m)."""
+    prev = torch.cat([torch.zeros_like(path[..., :1, :]), path[..., :-1, :]], dim=-2)
+    return (path - prev).norm(dim=-1)
+
+
 def arc_lengths(path: torch.Tensor) -> torch.Tensor:
     """(..., T, 2) waypoints from the origin -> (..., T) distance travelled along them (m)."""
-    prev = torch.cat([torch.zeros_like(path[..., :1, :]), path[..., :-1, :]], dim=-2)
-    return (path - prev).norm(dim=-1).cumsum(dim=-1)
+    return step_lengths(path).cumsum(dim=-1)
 
 
 def _polyline(path: torch.Tensor) -> torch.Tensor:
@@ -160,7 +165,8 @@ class SpeedProfileHead(nn.Module):
         path, speed = path.detach(), speed.detach()
         b, n = agent_xy.shape[:2]
         commands = F.one_hot(command.long(), self.num_commands).to(path)
-        ego = torch.cat([(speed / V_SCALE_MPS)[:, None], commands, arc_lengths(path) / S_SCALE_M], dim=-1)
+        own = step_lengths(path)                                                         # (B, T)
+        ego = torch.cat([(speed / V_SCALE_MPS)[:, None], commands, own.cumsum(dim=-1) / S_SCALE_M], dim=-1)
         points = torch.cat([agent_xy[:, :, None], agent_future], dim=2).detach()         # (B, N, P, 2)
         s, d = path_coordinates(points, path)
         agents = torch.cat([s / S_SCALE_M, d / D_SCALE_M, confidence.detach()[..., None],
@@ -172,7 +178,6 @@ class SpeedProfileHead(nn.Module):
         pooled = h.amax(dim=1)
         pooled = torch.where(torch.isfinite(pooled), pooled, torch.zeros_like(pooled))   # no agent: zeros
         z = self.out(torch.cat([pooled, ego], dim=-1))                                   # (B, T)
-        own = torch.diff(arc_lengths(path), dim=-1, prepend=torch.zeros_like(path[:, :1, 0]))   # (B, T)
         return F.softplus(own + STEP_SCALE_M * z, beta=SHARPNESS).cumsum(dim=-1)
 
 
