@@ -8,9 +8,9 @@ import math
 
 import numpy as np
 import pytest
+from keyframes import key_frame
 from pipeline_data import tiny_checkpoint, tiny_dataset
 
-from bridgead.data.format import KeyFrame
 from bridgead.evaluation.detection import FrameBoxes, detection_metrics
 from bridgead.evaluation.mapping import chamfer, map_metrics, resample
 from bridgead.evaluation.motion import motion_metrics
@@ -19,22 +19,8 @@ from bridgead.evaluation.tracking import tracking_metrics
 from bridgead.interface import T_MOT, T_PLAN
 
 
-def _frame(boxes=None, future=None, valid=None, ego_future=None) -> KeyFrame:
-    boxes = np.zeros((0, 9)) if boxes is None else boxes
-    n = len(boxes)
-    straight = np.stack([np.arange(1, T_PLAN + 1) * 5.0, np.zeros(T_PLAN)], axis=1)   # 10 m/s ahead
-    return KeyFrame(
-        timestamp=0.0, intrinsics=np.zeros((6, 3, 3)), cam2ego=np.zeros((6, 4, 4)), ego2world=np.eye(4),
-        speed=10.0, yaw_rate=0.0, velocity=np.array([10.0, 0]), acceleration=np.zeros(2),
-        canbus=np.zeros(16), command=2, gt_boxes=np.asarray(boxes, float),
-        gt_classes=np.zeros(n, np.int64), gt_ids=np.arange(n), gt_future=(
-            np.repeat(np.asarray(boxes, float)[:, None, :2], T_MOT, 1) if future is None else future),
-        gt_future_valid=np.ones((n, T_MOT), bool) if valid is None else valid,
-        ego_future=straight if ego_future is None else ego_future, ego_future_valid=np.ones(T_PLAN, bool))
-
-
 def test_planning_l2_averages_the_steps_up_to_each_horizon():
-    f = _frame()
+    f = key_frame()
     plan = f.ego_future + np.array([0.0, 1.0])          # 1 m lateral error at every step
     m = planning_metrics([f], [plan])
     assert m["plan_l2_1s"] == pytest.approx(1.0) and m["plan_l2_avg"] == pytest.approx(1.0)
@@ -46,9 +32,9 @@ def test_planning_l2_averages_the_steps_up_to_each_horizon():
 
 
 def test_planning_l2_is_also_split_by_hard_frames_against_the_cruising_baseline():
-    cruise = _frame()                                    # the expert keeps 10 m/s straight on
+    cruise = key_frame()                                    # the expert keeps 10 m/s straight on
     stop = np.stack([np.minimum(np.arange(1, T_PLAN + 1) * 5.0, 6.0), np.zeros(T_PLAN)], axis=1)
-    brake = _frame(ego_future=stop)                      # the expert stops 6 m ahead
+    brake = key_frame(ego_future=stop)                      # the expert stops 6 m ahead
     m = planning_metrics([cruise, brake], [cruise.ego_future, stop])     # a perfect planner
     assert m["plan_l2_avg"] == 0.0 and m["plan_l2_avg_hard"] == 0.0
     assert m["plan_frames"] == 2 and m["plan_frames_hard"] == 1
@@ -64,9 +50,9 @@ def test_planning_l2_is_also_split_by_hard_frames_against_the_cruising_baseline(
 
 
 def test_oracle_mode_l2_is_the_best_commanded_mode_in_hindsight():
-    cruise = _frame()
+    cruise = key_frame()
     stop = np.stack([np.minimum(np.arange(1, T_PLAN + 1) * 5.0, 6.0), np.zeros(T_PLAN)], axis=1)
-    brake = _frame(ego_future=stop)
+    brake = key_frame(ego_future=stop)
     # Two modes, cruising and stopping; the planner picks cruising both times.
     modes = np.stack([cruise.ego_future, stop])
     m = planning_metrics([cruise, brake], [cruise.ego_future, cruise.ego_future], [modes, modes])
@@ -86,18 +72,18 @@ def test_stopped_obstacle_frames_are_a_standing_actor_in_the_ego_lane_ahead_at_s
         return np.array([[x, y, 0.8, 4.5, 1.9, 1.6, 0.0, vx, 0.0]])
 
     stop = np.stack([np.minimum(np.arange(1, T_PLAN + 1) * 5.0, 8.0), np.zeros(T_PLAN)], axis=1)
-    blocked = _frame(boxes=car(15.0), ego_future=stop)
+    blocked = key_frame(boxes=car(15.0), ego_future=stop)
     assert is_stopped_obstacle_frame(blocked)
-    for other in (_frame(boxes=car(15.0, vx=8.0)),            # moving: a lead car
-                  _frame(boxes=car(15.0, y=3.5)),             # the next lane
-                  _frame(boxes=car(40.0)), _frame(boxes=car(-10.0)), _frame()):
+    for other in (key_frame(boxes=car(15.0, vx=8.0)),            # moving: a lead car
+                  key_frame(boxes=car(15.0, y=3.5)),             # the next lane
+                  key_frame(boxes=car(40.0)), key_frame(boxes=car(-10.0)), key_frame()):
         assert not is_stopped_obstacle_frame(other)
-    slow = _frame(boxes=car(15.0))
+    slow = key_frame(boxes=car(15.0))
     slow.speed = 4.0
     assert not is_stopped_obstacle_frame(slow)
     # The subset's metrics: a planner that cruises into the car is off by the braking
     # distance there, the stopping mode would have been exact.
-    cruise = _frame()
+    cruise = key_frame()
     modes = np.stack([cruise.ego_future, stop])
     m = planning_metrics([cruise, blocked], [cruise.ego_future, cruise.ego_future], [modes, modes])
     assert m["plan_frames_stopped"] == 1 and m["plan_frames"] == 2
@@ -109,7 +95,7 @@ def test_stopped_obstacle_frames_are_a_standing_actor_in_the_ego_lane_ahead_at_s
 
 def test_collision_rate_uses_boxes_at_the_same_future_time():
     car = np.array([[21.0, 0.0, 0.8, 4.6, 1.9, 1.6, 0.0, 0.0, 0.0]])   # stopped 21 m ahead
-    f = _frame(car)
+    f = key_frame(car)
     # Driving on at 10 m/s, the ego box (rear axle + 1.3 m, 4.5 m long) overlaps it at 2 s
     # (x 19.05..23.55 against 18.7..23.3) and has passed through it at 2.5 s.
     hits = collisions(f, f.ego_future)
@@ -121,7 +107,7 @@ def test_collision_rate_uses_boxes_at_the_same_future_time():
     assert not collisions(f, f.ego_future + np.array([0.0, 3.5])).any()
     away = f.gt_future.copy()
     away[0, :, 0] += np.arange(1, T_MOT + 1) * 5.0
-    assert not collisions(_frame(car, future=away), f.ego_future).any()
+    assert not collisions(key_frame(car, future=away), f.ego_future).any()
 
 
 def _boxes(xy, yaw=0.0, ids=None, scores=None):

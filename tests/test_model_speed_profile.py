@@ -131,7 +131,7 @@ def test_model_with_the_speed_head_retimes_the_chosen_mode_and_trains_only_the_h
                "gt_future_valid": [torch.zeros(0, 12, dtype=torch.bool)] * 2}
     losses = model.loss(out, targets, stage=2)
     want = torch.nn.functional.smooth_l1_loss(out["plan_progress"], arc_lengths(expert))
-    direct = progress_loss(out["plan_progress"], expert, torch.ones(2, T, dtype=torch.bool))
+    direct = progress_loss(out["plan_progress"], arc_lengths(expert), torch.ones(2, T, dtype=torch.bool))
     assert float(direct.detach()) == pytest.approx(float(want.detach()), rel=1e-5)
     assert float(losses["plan_speed"].detach()) == pytest.approx(float(want.detach()), rel=1e-5)
     model.zero_grad()
@@ -148,7 +148,7 @@ def test_model_with_the_speed_head_retimes_the_chosen_mode_and_trains_only_the_h
 
 def test_progress_loss_counts_steps_only_while_every_earlier_step_is_valid():
     progress = torch.tensor([[5.0, 10.0, 15.0, 20.0, 25.0, 30.0]])
-    expert = _straight(10.0)
+    expert = arc_lengths(_straight(10.0))
     assert float(progress_loss(progress, expert, torch.ones(1, T, dtype=torch.bool))) == 0.0
     late = progress.clone()
     late[0, 3:] += 10.0                                        # wrong only from step 3 on

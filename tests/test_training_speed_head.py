@@ -99,6 +99,8 @@ def test_bad_options_are_refused_before_anything_is_written(pipeline, tmp_path, 
         _options(pipeline, tmp_path, out=ckpt).validate()
     with pytest.raises(ValueError, match="steps"):
         _options(pipeline, tmp_path, steps=0).validate()
+    with pytest.raises(ValueError, match="target must be one of capped, expert"):
+        _options(pipeline, tmp_path, target="oracle").validate()
     rc = cli_main(["train-speed-head", "--data", str(data), "--checkpoint", str(tmp_path / "nope.pt"),
                    "--out", str(tmp_path / "o.pt")])
     assert rc == 2 and "does not exist" in capsys.readouterr().err
@@ -118,5 +120,18 @@ def test_the_command_writes_the_checkpoint_and_a_json_summary(pipeline, tmp_path
                    "--threads", "1", "--json"])
     assert rc == 0
     summary = json.loads(capsys.readouterr().out)
-    assert summary["steps"] == 5 and Path(summary["out"]).exists()
+    assert summary["steps"] == 5 and Path(summary["out"]).exists() and summary["target"] == "capped"
     assert (tmp_path / "cli.pt.speed-cache").is_dir()
+
+
+def test_capped_targets_are_at_most_the_experts_distance_on_generated_scenes(pipeline, tmp_path):
+    """On real generated scenes the capped target never exceeds the expert's distance and
+    never decreases; with --target expert it is the expert's distance."""
+    from bridgead.model.speed_profile import arc_lengths
+
+    capped, _ = collect(_options(pipeline, tmp_path), progress=False)
+    expert, _ = collect(_options(pipeline, tmp_path, target="expert"), progress=False)
+    want = arc_lengths(torch.as_tensor(capped["ego_future"])).numpy()
+    assert np.allclose(expert["target_progress"], want, atol=1e-4)
+    assert np.all(capped["target_progress"] <= expert["target_progress"] + 1e-4)
+    assert np.all(np.diff(capped["target_progress"], axis=1) >= -1e-4)

@@ -27,6 +27,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--weight-decay", type=float, default=0.3,
                         help="AdamW weight decay; it pulls the head towards the mode's own timing "
                              "(docs/training.md)")
+    parser.add_argument("--target", choices=("capped", "expert"), default="capped",
+                        help="the head's target distances: the expert's, capped where the chosen path is "
+                             "blocked (bridgead.training.speed_targets), or the expert's alone")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--workers", type=int, default=2, help="processes playing scenes through the model")
     parser.add_argument("--threads", type=int, default=None, help="torch CPU threads per process")
@@ -41,7 +44,7 @@ def main(args: argparse.Namespace) -> int:
         opts = SpeedHeadOptions(data=tuple(args.data), checkpoint=args.checkpoint, out=args.out, cache=cache,
                                 steps=args.steps, batch_size=args.batch_size, lr=args.lr,
                                 weight_decay=args.weight_decay, seed=args.seed, workers=args.workers,
-                                threads=args.threads).validate()
+                                threads=args.threads, target=args.target).validate()
         summary = train_speed_head(opts)
     except (FileNotFoundError, ValueError, FloatingPointError) as exc:
         print(f"bridgead train-speed-head: {exc}", file=sys.stderr)

@@ -9,10 +9,18 @@ import numpy as np
 
 def bev_corners(x: float, y: float, length: float, width: float, yaw: float) -> np.ndarray:
     """(4, 2) corners of an oriented rectangle centred at (x, y), counter-clockwise."""
-    c, s = math.cos(yaw), math.sin(yaw)
-    hl, hw = length / 2.0, width / 2.0
-    local = np.array([[hl, hw], [-hl, hw], [-hl, -hw], [hl, -hw]])
-    return local @ np.array([[c, s], [-s, c]]) + np.array([x, y])
+    return corners_array(np.array([x, y]), np.array([length, width]), np.array(yaw))
+
+
+def corners_array(centre: np.ndarray, size: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+    """Many rectangles at once: centre (..., 2), size (..., 2) length and width, yaw (...)
+    -> (..., 4, 2) corners, counter-clockwise (as bev_corners)."""
+    c, s = np.cos(yaw)[..., None], np.sin(yaw)[..., None]                   # (..., 1)
+    half = np.asarray(size, np.float64)[..., None, :] / 2.0                  # (..., 1, 2)
+    local = np.array([[1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, -1.0]]) * half   # (..., 4, 2)
+    x = local[..., 0] * c - local[..., 1] * s
+    y = local[..., 0] * s + local[..., 1] * c
+    return np.stack([x, y], axis=-1) + np.asarray(centre, np.float64)[..., None, :]
 
 
 def rectangles_overlap(a: np.ndarray, b: np.ndarray) -> bool:

@@ -42,7 +42,9 @@ def _headings(path: np.ndarray, start_heading: float) -> np.ndarray:
     return headings
 
 
-def _agent_yaws(frame: KeyFrame, agent: int) -> np.ndarray:
+def agent_future_yaws(frame: KeyFrame, agent: int) -> np.ndarray:
+    """(T_mot,) heading of an agent's ground-truth future box at each step: the direction
+    of its motion into that step, its current yaw until it moves (and while it stands)."""
     fut = frame.gt_future[agent]
     start = frame.gt_boxes[agent, :2]
     prev = np.vstack([start, fut[:-1]])
@@ -61,7 +63,7 @@ def collisions(frame: KeyFrame, plan: np.ndarray) -> np.ndarray:
     length, width = frame.ego_size
     headings = _headings(plan, 0.0)
     hits = np.zeros(len(plan), bool)
-    agent_yaws = [_agent_yaws(frame, a) for a in range(len(frame.gt_boxes))]
+    agent_yaws = [agent_future_yaws(frame, a) for a in range(len(frame.gt_boxes))]
     for t, ((x, y), h) in enumerate(zip(plan, headings, strict=True)):
         cx, cy = x + frame.ego_box_offset * math.cos(h), y + frame.ego_box_offset * math.sin(h)
         ego = bev_corners(cx, cy, length, width, h)

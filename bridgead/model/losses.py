@@ -16,7 +16,7 @@ from scipy.optimize import linear_sum_assignment
 
 from bridgead.model import geometry as geo
 from bridgead.model.config import BridgeADConfig
-from bridgead.model.speed_profile import progress_loss
+from bridgead.model.speed_profile import arc_lengths, progress_loss
 
 FOCAL_ALPHA = 0.25
 FOCAL_GAMMA = 2.0
@@ -267,7 +267,7 @@ class BridgeADLoss:
         weight = targets.get("plan_weight")
         if weight is not None:
             weight = torch.as_tensor(weight, dtype=progress.dtype, device=dev)
-        return progress_loss(progress, target, valid, weight)
+        return progress_loss(progress, arc_lengths(target), valid, weight)
 
     def _plan(self, out: dict, targets: dict, dev: torch.device) -> tuple[torch.Tensor, ...]:
         if "ego_future" not in targets:

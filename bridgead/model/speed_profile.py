@@ -118,16 +118,16 @@ def head_inputs(path: torch.Tensor, speed: torch.Tensor, command: torch.Tensor, 
     return {k: v.detach() for k, v in inputs.items()}
 
 
-def progress_loss(progress: torch.Tensor, ego_future: torch.Tensor, valid: torch.Tensor,
+def progress_loss(progress: torch.Tensor, target: torch.Tensor, valid: torch.Tensor,
                   weight: torch.Tensor | None = None) -> torch.Tensor:
-    """Smooth L1 (m) between the head's progress (B, T) and the distance the expert drove
-    along its future (B, T, 2) by each step, over the steps whose every step up to them is
-    valid (B, T) (the distance is cumulative); weight (B,) per-frame factors or None."""
+    """Smooth L1 (m) between the head's progress (B, T) and the target distances (B, T)
+    (the expert's: arc_lengths of its future), over the steps whose every step up to them
+    is valid (B, T) (the distance is cumulative); weight (B,) per-frame factors or None."""
     valid = valid.long().cumprod(dim=-1).bool()
     w = valid.to(progress.dtype)
     if weight is not None:
         w = w * weight.to(progress.dtype).reshape(-1, 1)
-    per_step = F.smooth_l1_loss(progress, arc_lengths(ego_future), reduction="none")
+    per_step = F.smooth_l1_loss(progress, target.to(progress.dtype), reduction="none")
     return (per_step * w).sum() / w.sum().clamp(min=1.0)
 
 

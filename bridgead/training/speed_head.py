@@ -35,6 +35,7 @@ from bridgead.data.format import atomic_write_bytes, file_sha256, read_scene
 INPUT_KEYS = ("path", "speed", "command", "agent_xy", "agent_future", "agent_velocity", "agent_size",
               "confidence", "classes")
 TARGET_KEYS = ("ego_future", "ego_future_valid")
+TARGETS = ("capped", "expert")     # speed_targets.capped_progress, or the expert's distance alone
 
 
 @dataclass(frozen=True)
@@ -50,6 +51,7 @@ class SpeedHeadOptions:
     seed: int = 0
     workers: int = 2
     threads: int | None = None
+    target: str = "capped"
 
     def validate(self) -> SpeedHeadOptions:
         problems = []
@@ -61,6 +63,8 @@ class SpeedHeadOptions:
             problems.append(f"lr {self.lr} must be > 0 and weight decay {self.weight_decay} >= 0")
         if self.workers < 1:
             problems.append(f"workers must be >= 1, got {self.workers}")
+        if self.target not in TARGETS:
+            problems.append(f"target must be one of {', '.join(TARGETS)}, got {self.target!r}")
         if self.out.resolve() == self.checkpoint.resolve():
             problems.append(f"--out {self.out} is the input checkpoint (write the result elsewhere)")
         if problems:
@@ -168,7 +172,21 @@ def collect(opts: SpeedHeadOptions, progress: bool = True) -> tuple[dict[str, np
             loaded[i] = arrays
     parts = [loaded[i] for i in range(len(shards))]
     stacked = {k: np.concatenate([p[k] for p in parts]) for k in INPUT_KEYS + TARGET_KEYS}
+    targets = [_target_progress(path, parts[i], opts.target) for i, (path, _) in enumerate(shards)]
+    stacked["target_progress"] = np.concatenate(targets).astype(np.float32)
     return stacked, time.perf_counter() - t0
+
+
+def _target_progress(shard: Path, arrays: dict[str, np.ndarray], target: str) -> np.ndarray:
+    """(F, T) the head's target distances for one scene's cached frames (TARGETS)."""
+    from bridgead.training.speed_targets import capped_progress, clear_distance
+
+    if target == "expert":
+        return capped_progress(arrays["ego_future"], np.full(arrays["ego_future_valid"].shape, np.inf))
+    frames = read_scene(shard, verify=True)
+    if len(frames) != len(arrays["path"]):
+        raise RuntimeError(f"{shard}: {len(frames)} frames, but its cache file has {len(arrays['path'])}")
+    return capped_progress(arrays["ego_future"], clear_distance(frames, arrays["path"], arrays["ego_future"]))
 
 
 # --- fitting --------------------------------------------------------------------------------
@@ -196,7 +214,7 @@ def fit(head: torch.nn.Module, arrays: dict[str, np.ndarray], opts: SpeedHeadOpt
         batch = {k: v[idx] for k, v in data.items()}
         predicted = head(**{k: batch[k].float() if batch[k].is_floating_point() else batch[k]
                             for k in INPUT_KEYS})
-        loss = progress_loss(predicted, batch["ego_future"].float(), batch["ego_future_valid"].bool())
+        loss = progress_loss(predicted, batch["target_progress"], batch["ego_future_valid"].bool())
         if not torch.isfinite(loss):
             raise FloatingPointError(f"non-finite speed-head loss at step {step}")
         optimizer.zero_grad()
@@ -239,7 +257,8 @@ def train_speed_head(opts: SpeedHeadOptions, progress: bool = True) -> dict:
     summary = {"checkpoint": str(opts.checkpoint), "checkpoint_sha256": file_sha256(opts.checkpoint),
                "data": [str(d) for d in opts.data], "frames": int(len(arrays["speed"])), "steps": opts.steps,
                "batch_size": opts.batch_size, "lr": opts.lr, "weight_decay": opts.weight_decay,
-               "seed": opts.seed, "loss_window": window, "loss_start": float(np.mean(losses[:window])),
-               "loss_end": float(np.mean(losses[-window:])), "collect_s": collect_s, "fit_s": fit_s}
+               "seed": opts.seed, "target": opts.target, "loss_window": window,
+               "loss_start": float(np.mean(losses[:window])), "loss_end": float(np.mean(losses[-window:])),
+               "collect_s": collect_s, "fit_s": fit_s}
     save_checkpoint(opts.out, model, {**meta, "speed_head": summary})
     return {"out": str(opts.out), **summary}
