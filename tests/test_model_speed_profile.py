@@ -146,6 +146,38 @@ def test_model_with_the_speed_head_retimes_the_chosen_mode_and_trains_only_the_h
     assert out["plan_progress"] is None and torch.equal(out["plan"], out["plan_path"])
 
 
+def test_with_the_cautious_head_the_plan_drives_at_the_lesser_distance():
+    cfg = get_config("cpu").replace(plan_speed_head=True, plan_speed_capped_head=True)
+    torch.manual_seed(0)
+    model = BridgeAD(cfg).eval()
+    with torch.no_grad():                      # make the heads differ: the cautious one brakes
+        model.speed_profile_capped.out[-1].bias.fill_(-1.0)
+    inputs = model_inputs(cfg, batch=2, speed=10.0)
+    with torch.no_grad():
+        out = model(**inputs)
+    expert, capped = out["plan_progress_expert"], out["plan_progress_capped"]
+    assert bool((capped < expert).all())
+    assert torch.equal(out["plan_progress"], torch.minimum(expert, capped))
+    assert torch.allclose(out["plan"], drive_along(out["plan_path"], capped), atol=1e-5)
+    # The end-to-end loss trains the speed head only; the cautious head is fitted by
+    # train-speed-head (its capped targets need the ground truth along the chosen path).
+    model.train()
+    model.reset_memory()
+    out = model(**inputs)
+    targets = {"ego_future": _straight(4.0, b=2), "ego_future_valid": torch.ones(2, T, dtype=torch.bool),
+               "gt_boxes": [torch.zeros(0, 9)] * 2, "gt_classes": [torch.zeros(0, dtype=torch.long)] * 2,
+               "gt_map": [[]] * 2, "gt_map_classes": [torch.zeros(0, dtype=torch.long)] * 2,
+               "gt_future": [torch.zeros(0, 12, 2)] * 2,
+               "gt_future_valid": [torch.zeros(0, 12, dtype=torch.bool)] * 2}
+    model.zero_grad()
+    model.loss(out, targets, stage=2)["plan_speed"].backward()
+    grads = {name.split(".")[0] for name, p in model.named_parameters()
+             if p.grad is not None and float(p.grad.abs().max()) > 0}
+    assert grads == {"speed_profile"}
+    with pytest.raises(ValueError, match="plan_speed_capped_head needs plan_speed_head"):
+        get_config("cpu").replace(plan_speed_capped_head=True).validate()
+
+
 def test_progress_loss_counts_steps_only_while_every_earlier_step_is_valid():
     progress = torch.tensor([[5.0, 10.0, 15.0, 20.0, 25.0, 30.0]])
     expert = arc_lengths(_straight(10.0))

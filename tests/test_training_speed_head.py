@@ -11,7 +11,13 @@ from pipeline_data import tiny_checkpoint, tiny_dataset
 
 from bridgead.cli import main as cli_main
 from bridgead.model.checkpoint import load_checkpoint, read_checkpoint
-from bridgead.training.speed_head import INPUT_KEYS, SpeedHeadOptions, collect, train_speed_head
+from bridgead.training.speed_head import (
+    HEAD_PREFIXES,
+    INPUT_KEYS,
+    SpeedHeadOptions,
+    collect,
+    train_speed_head,
+)
 
 
 @pytest.fixture(scope="module")
@@ -36,11 +42,13 @@ def test_the_head_is_fitted_on_the_frozen_model_and_the_rest_is_unchanged(pipeli
     assert summary["frames"] == 12 and summary["loss_end"] < summary["loss_start"]
     model, meta = load_checkpoint(opts.out)
     frozen, _ = load_checkpoint(ckpt)
-    assert model.config.plan_speed_head
+    assert model.config.plan_speed_head and model.config.plan_speed_capped_head     # --target both
+    assert [(f["head"], f["target"]) for f in summary["fits"]] == [("speed_profile", "expert"),
+                                                                    ("speed_profile_capped", "capped")]
     assert meta["speed_head"]["checkpoint_sha256"] == summary["checkpoint_sha256"]
     frozen_state = frozen.state_dict()
     for key, value in model.state_dict().items():
-        if not key.startswith("speed_profile."):
+        if not key.startswith(HEAD_PREFIXES):
             assert torch.equal(value, frozen_state[key]), key
     # Same seed, same cache: the same head (and the cache was reused, not recomputed).
     cached = sorted((opts.cache).rglob("*.npz"))
@@ -51,7 +59,7 @@ def test_the_head_is_fitted_on_the_frozen_model_and_the_rest_is_unchanged(pipeli
     assert again["loss_end"] == summary["loss_end"]
     a = read_checkpoint(opts.out)["model"]
     b = read_checkpoint(tmp_path / "again.pt")["model"]
-    assert all(torch.equal(a[k], b[k]) for k in a if k.startswith("speed_profile."))
+    assert all(torch.equal(a[k], b[k]) for k in a if k.startswith(HEAD_PREFIXES))
     # Refitting a model that has a head already starts from a fresh head: the same result.
     refit = train_speed_head(_options(pipeline, tmp_path, checkpoint=opts.out, out=tmp_path / "refit.pt"),
                              progress=False)
@@ -99,7 +107,7 @@ def test_bad_options_are_refused_before_anything_is_written(pipeline, tmp_path, 
         _options(pipeline, tmp_path, out=ckpt).validate()
     with pytest.raises(ValueError, match="steps"):
         _options(pipeline, tmp_path, steps=0).validate()
-    with pytest.raises(ValueError, match="target must be one of capped, expert"):
+    with pytest.raises(ValueError, match="target must be one of both, capped, expert"):
         _options(pipeline, tmp_path, target="oracle").validate()
     rc = cli_main(["train-speed-head", "--data", str(data), "--checkpoint", str(tmp_path / "nope.pt"),
                    "--out", str(tmp_path / "o.pt")])
@@ -120,18 +128,35 @@ def test_the_command_writes_the_checkpoint_and_a_json_summary(pipeline, tmp_path
                    "--threads", "1", "--json"])
     assert rc == 0
     summary = json.loads(capsys.readouterr().out)
-    assert summary["steps"] == 5 and Path(summary["out"]).exists() and summary["target"] == "capped"
+    assert summary["steps"] == 5 and Path(summary["out"]).exists() and summary["target"] == "both"
     assert (tmp_path / "cli.pt.speed-cache").is_dir()
 
 
 def test_capped_targets_are_at_most_the_experts_distance_on_generated_scenes(pipeline, tmp_path):
     """On real generated scenes the capped target never exceeds the expert's distance and
-    never decreases; with --target expert it is the expert's distance."""
+    never decreases; the expert target is the expert's distance."""
     from bridgead.model.speed_profile import arc_lengths
 
-    capped, _ = collect(_options(pipeline, tmp_path), progress=False)
-    expert, _ = collect(_options(pipeline, tmp_path, target="expert"), progress=False)
-    want = arc_lengths(torch.as_tensor(capped["ego_future"])).numpy()
-    assert np.allclose(expert["target_progress"], want, atol=1e-4)
-    assert np.all(capped["target_progress"] <= expert["target_progress"] + 1e-4)
-    assert np.all(np.diff(capped["target_progress"], axis=1) >= -1e-4)
+    arrays, _ = collect(_options(pipeline, tmp_path), progress=False)
+    want = arc_lengths(torch.as_tensor(arrays["ego_future"])).numpy()
+    assert np.allclose(arrays["target_expert"], want, atol=1e-4)
+    assert np.all(arrays["target_capped"] <= arrays["target_expert"] + 1e-4)
+    assert np.all(np.diff(arrays["target_capped"], axis=1) >= -1e-4)
+
+
+def test_one_head_on_either_target_and_both_heads_start_from_the_same_fresh_head(pipeline, tmp_path):
+    one = {}
+    for target in ("expert", "capped"):
+        out = tmp_path / f"{target}.pt"
+        summary = train_speed_head(_options(pipeline, tmp_path, out=out, target=target), progress=False)
+        model, _ = load_checkpoint(out)
+        assert model.config.plan_speed_head and not model.config.plan_speed_capped_head
+        assert [f["target"] for f in summary["fits"]] == [target]
+        one[target] = read_checkpoint(out)["model"]
+    train_speed_head(_options(pipeline, tmp_path), progress=False)
+    both = read_checkpoint(tmp_path / "speed.pt")["model"]
+    for key, value in one["expert"].items():
+        if key.startswith("speed_profile."):
+            assert torch.equal(both[key], value), key
+            capped = "speed_profile_capped." + key.removeprefix("speed_profile.")
+            assert torch.equal(both[capped], one["capped"][key]), capped

@@ -27,9 +27,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--weight-decay", type=float, default=0.3,
                         help="AdamW weight decay; it pulls the head towards the mode's own timing "
                              "(docs/training.md)")
-    parser.add_argument("--target", choices=("capped", "expert"), default="capped",
-                        help="the head's target distances: the expert's, capped where the chosen path is "
-                             "blocked (bridgead.training.speed_targets), or the expert's alone")
+    parser.add_argument("--target", choices=("both", "capped", "expert"), default="both",
+                        help="both: the speed head on the expert's distance and a cautious head on the "
+                             "distance capped where the chosen path is blocked, the plan driving at the "
+                             "lesser (default); capped or expert: one head on that target")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--workers", type=int, default=2, help="processes playing scenes through the model")
     parser.add_argument("--threads", type=int, default=None, help="torch CPU threads per process")

@@ -91,6 +91,9 @@ class BridgeAD(nn.Module):
                           else None)
         self.speed_profile = (SpeedProfileHead(config.t_plan, config.num_classes, config.num_commands,
                                                config.embed_dims) if config.plan_speed_head else None)
+        self.speed_profile_capped = (SpeedProfileHead(config.t_plan, config.num_classes, config.num_commands,
+                                                      config.embed_dims) if config.plan_speed_capped_head
+                                     else None)
         cached = min(config.t_mot, config.t_m2m + config.memory_frames)
         self.memory = MemoryQueue(config.memory_frames, cached, config.t_plan)
         self.criterion = BridgeADLoss(config)
@@ -187,13 +190,17 @@ class BridgeAD(nn.Module):
         mode_index = group.gather(1, best[:, None]).squeeze(1)                           # (B,)
         plan = plan_modes[torch.arange(b, device=dev), mode_index]                       # (B, T_plan, 2)
         boxes = geo.decode_boxes(anchor)                                                 # (B, N, 9)
-        path, progress = plan, None
+        path, progress, progress_expert, progress_capped = plan, None, None, None
         if self.speed_profile is not None:
             # this testbed's learned speed profile along the chosen path (bridgead.model.speed_profile)
             inputs = head_inputs(path, ego_status.to(dev).float()[:, 0], command, boxes,
                                  motion_offsets, motion_scores, confidence.values, confidence.indices,
                                  agent_valid)
-            progress = self.speed_profile(**inputs)
+            progress = progress_expert = self.speed_profile(**inputs)
+            if self.speed_profile_capped is not None:
+                # the cautious head: the lesser distance at each step (both are non-decreasing)
+                progress_capped = self.speed_profile_capped(**inputs)
+                progress = torch.minimum(progress_expert, progress_capped)
             plan = drive_along(path.detach(), progress)
         return {
             "det": det_outputs,                        # per layer: anchor (B, N, 11), cls (B, N, classes)
@@ -210,7 +217,9 @@ class BridgeAD(nn.Module):
             "plan_mode_index": mode_index,             # (B,)
             "plan": plan,                              # (B, T_plan, 2) ego frame, 0.5 s steps
             "plan_path": path,                         # (B, T_plan, 2) the chosen mode, before the speed head
-            "plan_progress": progress,                 # (B, T_plan) m, the speed head's; None: no head
+            "plan_progress": progress,                 # (B, T_plan) m, what the plan drives; None: no head
+            "plan_progress_expert": progress_expert,   # (B, T_plan) m, the speed head's; None: no head
+            "plan_progress_capped": progress_capped,   # (B, T_plan) m, the cautious head's; None: none
             "command": command,                        # (B,)
             "motion_queries": motion_q,                # (B, N, M, T_mot, C)
             "plan_queries": plan_q,                    # (B, Mp, T_plan, C)

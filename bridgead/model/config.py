@@ -68,6 +68,10 @@ class BridgeADConfig:
     # trained against the expert's progress in every frame
     # (bridgead.model.speed_profile.SpeedProfileHead): this testbed's addition, not the paper's.
     plan_speed_head: bool = False
+    # A second, cautious speed head beside it, trained against the expert's progress capped
+    # where the chosen path is blocked (bridgead.training.speed_targets); the plan drives at
+    # the lesser of the two heads' distances. Needs plan_speed_head. This testbed's addition.
+    plan_speed_capped_head: bool = False
     # --- image encoder ---
     backbone_block: str = "bottleneck"       # "basic" (ResNet-18/34 style) or "bottleneck" (ResNet-50 style)
     backbone_layers: tuple[int, ...] = (3, 4, 6, 3)
@@ -136,6 +140,8 @@ class BridgeADConfig:
             problems.append(f"plan_score_temperature {self.plan_score_temperature} must be > 0 (m)")
         if self.plan_cruise_prior and self.ego_status_dim < 1:
             problems.append("plan_cruise_prior needs the speed in ego_status (ego_status_dim >= 1)")
+        if self.plan_speed_capped_head and not self.plan_speed_head:
+            problems.append("plan_speed_capped_head needs plan_speed_head (it is the second of two heads)")
         if self.backbone_block not in ("basic", "bottleneck"):
             problems.append(f"backbone_block {self.backbone_block!r} is not 'basic' or 'bottleneck'")
         if len(self.backbone_layers) != 4 or len(self.backbone_widths) != 4:
@@ -234,7 +240,7 @@ ABLATIONS: dict[str, dict[str, object]] = {
 VARIANT_FIELDS = frozenset({field for change in ABLATIONS.values() for field in change}
                            | {"plan_cruise_prior", "agent_topk", "plan_score_loss", "plan_score_temperature",
                               "plan_clearance_score", "plan_clearance_brake",
-                              "plan_speed_head"})
+                              "plan_speed_head", "plan_speed_capped_head"})
 
 
 def get_config(name: str, **overrides: object) -> BridgeADConfig:

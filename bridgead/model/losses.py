@@ -262,7 +262,7 @@ class BridgeADLoss:
 
     def _plan_speed(self, out: dict, targets: dict, dev: torch.device) -> torch.Tensor:
         """The speed head's loss (speed_profile.progress_loss), hard-example weights as for planning."""
-        progress = out["plan_progress"]                                                  # (B, T)
+        progress = out["plan_progress_expert"]                                           # (B, T)
         target, valid = self._ego_future(targets, *progress.shape, dev)
         weight = targets.get("plan_weight")
         if weight is not None:

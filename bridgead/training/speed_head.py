@@ -35,7 +35,10 @@ from bridgead.data.format import atomic_write_bytes, file_sha256, read_scene
 INPUT_KEYS = ("path", "speed", "command", "agent_xy", "agent_future", "agent_velocity", "agent_size",
               "confidence", "classes")
 TARGET_KEYS = ("ego_future", "ego_future_valid")
-TARGETS = ("capped", "expert")     # speed_targets.capped_progress, or the expert's distance alone
+# --target: the speed head on the expert's distance and a cautious head on the capped one
+# (the plan drives at the lesser; bridgead.training.speed_targets), or one head on either.
+TARGETS = ("both", "capped", "expert")
+HEAD_PREFIXES = ("speed_profile.", "speed_profile_capped.")
 
 
 @dataclass(frozen=True)
@@ -51,7 +54,7 @@ class SpeedHeadOptions:
     seed: int = 0
     workers: int = 2
     threads: int | None = None
-    target: str = "capped"
+    target: str = "both"
 
     def validate(self) -> SpeedHeadOptions:
         problems = []
@@ -172,16 +175,18 @@ def collect(opts: SpeedHeadOptions, progress: bool = True) -> tuple[dict[str, np
             loaded[i] = arrays
     parts = [loaded[i] for i in range(len(shards))]
     stacked = {k: np.concatenate([p[k] for p in parts]) for k in INPUT_KEYS + TARGET_KEYS}
-    targets = [_target_progress(path, parts[i], opts.target) for i, (path, _) in enumerate(shards)]
-    stacked["target_progress"] = np.concatenate(targets).astype(np.float32)
+    for kind in ("expert", "capped"):
+        targets = [_target_progress(path, parts[i], kind) for i, (path, _) in enumerate(shards)]
+        stacked[f"target_{kind}"] = np.concatenate(targets).astype(np.float32)
     return stacked, time.perf_counter() - t0
 
 
-def _target_progress(shard: Path, arrays: dict[str, np.ndarray], target: str) -> np.ndarray:
-    """(F, T) the head's target distances for one scene's cached frames (TARGETS)."""
+def _target_progress(shard: Path, arrays: dict[str, np.ndarray], kind: str) -> np.ndarray:
+    """(F, T) one scene's target distances: the expert's ("expert") or capped where the
+    chosen path is blocked ("capped", bridgead.training.speed_targets)."""
     from bridgead.training.speed_targets import capped_progress, clear_distance
 
-    if target == "expert":
+    if kind == "expert":
         return capped_progress(arrays["ego_future"], np.full(arrays["ego_future_valid"].shape, np.inf))
     frames = read_scene(shard, verify=True)
     if len(frames) != len(arrays["path"]):
@@ -190,10 +195,11 @@ def _target_progress(shard: Path, arrays: dict[str, np.ndarray], target: str) ->
 
 
 # --- fitting --------------------------------------------------------------------------------
-def fit(head: torch.nn.Module, arrays: dict[str, np.ndarray], opts: SpeedHeadOptions,
+def fit(head: torch.nn.Module, arrays: dict[str, np.ndarray], target: str, opts: SpeedHeadOptions,
         progress: bool = True) -> list[float]:
-    """Fit `head` on random minibatches of the cached frames (AdamW, cosine schedule, no
-    warm-up: the head is small and starts from scratch); returns the per-step losses."""
+    """Fit `head` on random minibatches of the cached frames against arrays[f"target_{target}"]
+    (AdamW, cosine schedule, no warm-up: the head is small and starts from scratch);
+    returns the per-step losses."""
     from bridgead.model.speed_profile import progress_loss
     from bridgead.training.schedule import lr_factor
 
@@ -205,7 +211,7 @@ def fit(head: torch.nn.Module, arrays: dict[str, np.ndarray], opts: SpeedHeadOpt
     bar = None
     if progress:
         from tqdm import tqdm
-        bar = tqdm(total=opts.steps, desc="speed-head fit", file=sys.stderr, dynamic_ncols=True)
+        bar = tqdm(total=opts.steps, desc=f"speed-head fit ({target})", file=sys.stderr, dynamic_ncols=True)
     head.train()
     for step in range(opts.steps):
         for group in optimizer.param_groups:
@@ -214,7 +220,7 @@ def fit(head: torch.nn.Module, arrays: dict[str, np.ndarray], opts: SpeedHeadOpt
         batch = {k: v[idx] for k, v in data.items()}
         predicted = head(**{k: batch[k].float() if batch[k].is_floating_point() else batch[k]
                             for k in INPUT_KEYS})
-        loss = progress_loss(predicted, batch["target_progress"], batch["ego_future_valid"].bool())
+        loss = progress_loss(predicted, batch[f"target_{target}"], batch["ego_future_valid"].bool())
         if not torch.isfinite(loss):
             raise FloatingPointError(f"non-finite speed-head loss at step {step}")
         optimizer.zero_grad()
@@ -232,8 +238,9 @@ def fit(head: torch.nn.Module, arrays: dict[str, np.ndarray], opts: SpeedHeadOpt
 
 
 def train_speed_head(opts: SpeedHeadOptions, progress: bool = True) -> dict:
-    """Collect (or reuse) the cached inputs, fit a new head, and write the frozen model
-    with it to opts.out; returns a summary."""
+    """Collect (or reuse) the cached inputs, fit new heads (TARGETS: `both` fits the speed
+    head on the expert's distance and the cautious head on the capped one), and write the
+    frozen model with them to opts.out; returns a summary."""
     from bridgead.model.bridgead import BridgeAD
     from bridgead.model.checkpoint import load_checkpoint, save_checkpoint
 
@@ -243,22 +250,31 @@ def train_speed_head(opts: SpeedHeadOptions, progress: bool = True) -> dict:
     frozen, meta = load_checkpoint(opts.checkpoint, None, "cpu")     # a clear error before any work
     arrays, collect_s = collect(opts, progress)
     torch.manual_seed(opts.seed)
-    model = BridgeAD(frozen.config.replace(plan_speed_head=True))
-    # Everything but the head comes from the input; a head it may already have is not
-    # reused, so the fit always starts from the same fresh head.
-    frozen_state = {k: v for k, v in frozen.state_dict().items() if not k.startswith("speed_profile.")}
+    both = opts.target == "both"
+    model = BridgeAD(frozen.config.replace(plan_speed_head=True, plan_speed_capped_head=both))
+    # Everything but the heads comes from the input; heads it may already have are not
+    # reused, so every fit starts from the same fresh head.
+    frozen_state = {k: v for k, v in frozen.state_dict().items() if not k.startswith(HEAD_PREFIXES)}
     missing = model.load_state_dict(frozen_state, strict=False)
-    if missing.unexpected_keys or any(not k.startswith("speed_profile.") for k in missing.missing_keys):
+    if missing.unexpected_keys or any(not k.startswith(HEAD_PREFIXES) for k in missing.missing_keys):
         raise ValueError(f"{opts.checkpoint}: weights do not match the model with a speed head")
-    t0 = time.perf_counter()
-    losses = fit(model.speed_profile, arrays, opts, progress)
-    fit_s = time.perf_counter() - t0
+    heads = [("speed_profile", "expert" if both else opts.target)] + ([("speed_profile_capped", "capped")]
+                                                                      if both else [])
+    fresh = {k: v.clone() for k, v in model.speed_profile.state_dict().items()}
     window = max(1, min(100, opts.steps // 4))          # loss means over the first / last steps
+    fits = []
+    for name, target in heads:
+        head = getattr(model, name)
+        head.load_state_dict(fresh)
+        t0 = time.perf_counter()
+        losses = fit(head, arrays, target, opts, progress)
+        fits.append({"head": name, "target": target, "loss_start": float(np.mean(losses[:window])),
+                     "loss_end": float(np.mean(losses[-window:])), "fit_s": time.perf_counter() - t0})
     summary = {"checkpoint": str(opts.checkpoint), "checkpoint_sha256": file_sha256(opts.checkpoint),
                "data": [str(d) for d in opts.data], "frames": int(len(arrays["speed"])), "steps": opts.steps,
                "batch_size": opts.batch_size, "lr": opts.lr, "weight_decay": opts.weight_decay,
                "seed": opts.seed, "target": opts.target, "loss_window": window,
-               "loss_start": float(np.mean(losses[:window])), "loss_end": float(np.mean(losses[-window:])),
-               "collect_s": collect_s, "fit_s": fit_s}
+               "loss_start": fits[0]["loss_start"], "loss_end": fits[0]["loss_end"], "fits": fits,
+               "collect_s": collect_s, "fit_s": sum(f["fit_s"] for f in fits)}
     save_checkpoint(opts.out, model, {**meta, "speed_head": summary})
     return {"out": str(opts.out), **summary}
