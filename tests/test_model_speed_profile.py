@@ -7,10 +7,13 @@ from model_rig import model_inputs, one_torch_thread  # noqa: F401
 from bridgead.model.bridgead import BridgeAD
 from bridgead.model.config import get_config
 from bridgead.model.speed_profile import (
+    LIMIT_START,
+    ClearanceLimitHead,
     SpeedProfileHead,
     arc_lengths,
     drive_along,
     head_inputs,
+    limit_loss,
     path_coordinates,
     progress_loss,
     retime,
@@ -150,17 +153,20 @@ def test_with_the_cautious_head_the_plan_drives_at_the_lesser_distance():
     cfg = get_config("cpu").replace(plan_speed_head=True, plan_speed_capped_head=True)
     torch.manual_seed(0)
     model = BridgeAD(cfg).eval()
-    with torch.no_grad():                      # make the heads differ: the cautious one brakes
-        model.speed_profile_capped.out[-1].bias.fill_(-1.0)
     inputs = model_inputs(cfg, batch=2, speed=10.0)
     with torch.no_grad():
         out = model(**inputs)
-    expert, capped = out["plan_progress_expert"], out["plan_progress_capped"]
-    assert bool((capped < expert).all())
-    assert torch.equal(out["plan_progress"], torch.minimum(expert, capped))
-    assert torch.allclose(out["plan"], drive_along(out["plan_path"], capped), atol=1e-5)
+    assert torch.equal(out["plan_progress"], out["plan_progress_expert"])    # untrained: no limit binds
+    with torch.no_grad():                      # every agent now holds the ego to 5 m x softplus(-3)
+        model.speed_profile_capped.agent[-1].bias.fill_(-LIMIT_START - 3.0)
+        model.reset_memory()
+        out = model(**inputs)
+    expert, limit = out["plan_progress_expert"], out["plan_progress_limit"]
+    assert bool((limit < expert).all())
+    assert torch.equal(out["plan_progress"], torch.minimum(expert, limit))
+    assert torch.allclose(out["plan"], drive_along(out["plan_path"], limit), atol=1e-5)
     # The end-to-end loss trains the speed head only; the cautious head is fitted by
-    # train-speed-head (its capped targets need the ground truth along the chosen path).
+    # train-speed-head (its capped target needs the ground truth along the chosen path).
     model.train()
     model.reset_memory()
     out = model(**inputs)
@@ -176,6 +182,50 @@ def test_with_the_cautious_head_the_plan_drives_at_the_lesser_distance():
     assert grads == {"speed_profile"}
     with pytest.raises(ValueError, match="plan_speed_capped_head needs plan_speed_head"):
         get_config("cpu").replace(plan_speed_capped_head=True).validate()
+
+
+def test_limit_head_learns_to_hold_back_for_an_agent_in_the_path_and_never_without_one():
+    torch.manual_seed(0)
+    head = ClearanceLimitHead(T, 6, 3, 16)
+    path = _straight(10.0)
+    speed, command = torch.tensor([10.0]), torch.tensor([2])
+    start = head(path, speed, command, agent_valid=None, **_agents())
+    assert torch.allclose(start, torch.full((1, T), 5.0 * LIMIT_START), rtol=1e-4)    # untrained: 100 m
+    nobody = torch.zeros(1, 2, dtype=torch.bool)
+    assert torch.isinf(head(path, speed, command, agent_valid=nobody, **_agents())).all()
+    # The stopped car in the lane binds (capped target short of the expert's); the far
+    # agent alone does not, and a limit may not go below its target there.
+    capped = torch.tensor([[4.0, 7.0, 8.5, 9.0, 9.0, 9.0]])
+    expert = arc_lengths(path)
+    hidden_car = torch.tensor([[False, True]])
+    valid = torch.ones(1, T, dtype=torch.bool)
+    opt = torch.optim.Adam(head.parameters(), lr=1e-2)
+    for _ in range(300):
+        with_car = head(path, speed, command, agent_valid=None, **_agents())
+        without = head(path, speed, command, agent_valid=hidden_car, **_agents())
+        loss = limit_loss(with_car, capped, expert, valid) + limit_loss(without, expert, expert, valid)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    with torch.no_grad():
+        stop = head(path, speed, command, agent_valid=None, **_agents())
+        drive = head(path, speed, command, agent_valid=hidden_car, **_agents())
+    assert float(stop[0, -1]) < 11.0 and bool((drive >= expert - 0.5).all())
+    assert bool((torch.diff(stop) >= 0).all())                                         # never backwards
+
+
+def test_limit_loss_regresses_binding_steps_and_only_lifts_the_others():
+    expert = torch.tensor([[5.0, 10.0, 15.0, 20.0, 25.0, 30.0]])
+    capped = torch.tensor([[5.0, 10.0, 12.0, 12.0, 12.0, 12.0]])             # binds from step 2 on
+    valid = torch.ones(1, T, dtype=torch.bool)
+    assert float(limit_loss(capped.clone(), capped, expert, valid)) == 0.0
+    high = torch.full((1, T), 100.0)
+    assert float(limit_loss(high, expert, expert, valid)) == 0.0              # above a free target: fine
+    assert float(limit_loss(torch.full((1, T), float("inf")), capped, expert, valid)) == 0.0   # no agent
+    low = expert - 2.0                                                         # 2 m short where free
+    assert float(limit_loss(low, expert, expert, valid)) == pytest.approx(1.5)
+    over = capped + 3.0                                                        # 3 m past where bound
+    assert float(limit_loss(over, capped, expert, valid)) == pytest.approx(4 * 2.5 / T)
 
 
 def test_progress_loss_counts_steps_only_while_every_earlier_step_is_valid():

@@ -44,7 +44,7 @@ def test_the_head_is_fitted_on_the_frozen_model_and_the_rest_is_unchanged(pipeli
     frozen, _ = load_checkpoint(ckpt)
     assert model.config.plan_speed_head and model.config.plan_speed_capped_head     # --target both
     assert [(f["head"], f["target"]) for f in summary["fits"]] == [("speed_profile", "expert"),
-                                                                    ("speed_profile_capped", "capped")]
+                                                                    ("speed_profile_capped", "limit")]
     assert meta["speed_head"]["checkpoint_sha256"] == summary["checkpoint_sha256"]
     frozen_state = frozen.state_dict()
     for key, value in model.state_dict().items():
@@ -144,7 +144,7 @@ def test_capped_targets_are_at_most_the_experts_distance_on_generated_scenes(pip
     assert np.all(np.diff(arrays["target_capped"], axis=1) >= -1e-4)
 
 
-def test_one_head_on_either_target_and_both_heads_start_from_the_same_fresh_head(pipeline, tmp_path):
+def test_one_head_on_either_target_or_the_speed_head_and_the_limit_head(pipeline, tmp_path):
     one = {}
     for target in ("expert", "capped"):
         out = tmp_path / f"{target}.pt"
@@ -153,10 +153,29 @@ def test_one_head_on_either_target_and_both_heads_start_from_the_same_fresh_head
         assert model.config.plan_speed_head and not model.config.plan_speed_capped_head
         assert [f["target"] for f in summary["fits"]] == [target]
         one[target] = read_checkpoint(out)["model"]
-    train_speed_head(_options(pipeline, tmp_path), progress=False)
+    assert any(not torch.equal(one["expert"][k], one["capped"][k]) for k in one["expert"])
+    summary = train_speed_head(_options(pipeline, tmp_path), progress=False)
     both = read_checkpoint(tmp_path / "speed.pt")["model"]
+    # `both`: the speed head is the expert-target fit (same seed, same minibatches) ...
     for key, value in one["expert"].items():
         if key.startswith("speed_profile."):
             assert torch.equal(both[key], value), key
-            capped = "speed_profile_capped." + key.removeprefix("speed_profile.")
-            assert torch.equal(both[capped], one["capped"][key]), capped
+    # ... and the limit head learnt from its own start (100 m everywhere): its loss over every
+    # cached frame is lower than the untrained head's (minibatches of 8 from 12 frames hold
+    # the few binding frames only now and then, so the per-step losses are not compared).
+    from bridgead.model.speed_profile import ClearanceLimitHead, limit_loss
+
+    assert summary["fits"][1]["head"] == "speed_profile_capped"
+    arrays, _ = collect(_options(pipeline, tmp_path), progress=False)
+    inputs = {k: torch.as_tensor(arrays[k]) for k in INPUT_KEYS}
+    inputs = {k: v.float() if v.is_floating_point() else v for k, v in inputs.items()}
+    model, _ = load_checkpoint(tmp_path / "speed.pt")
+    fresh = ClearanceLimitHead(model.config.t_plan, model.config.num_classes, model.config.num_commands,
+                               model.config.embed_dims)
+
+    def loss(head) -> float:
+        with torch.no_grad():
+            return float(limit_loss(head(**inputs), torch.as_tensor(arrays["target_capped"]),
+                                    torch.as_tensor(arrays["target_expert"]),
+                                    torch.as_tensor(arrays["ego_future_valid"])))
+    assert loss(model.speed_profile_capped) < loss(fresh)

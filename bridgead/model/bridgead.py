@@ -26,7 +26,7 @@ from bridgead.model.losses import BridgeADLoss
 from bridgead.model.mapping import MapDecoder
 from bridgead.model.memory import MemoryQueue
 from bridgead.model.motion_planning import AgentInteraction, Mot2DetFusion, MotionModule, PlanningModule
-from bridgead.model.speed_profile import SpeedProfileHead, drive_along, head_inputs
+from bridgead.model.speed_profile import ClearanceLimitHead, SpeedProfileHead, drive_along, head_inputs
 
 # Rough scales of speed (m/s), yaw rate (rad/s), accelerations (m/s^2) so the ego MLP sees O(1) inputs.
 EGO_STATUS_SCALE = (10.0, 0.5, 3.0, 3.0)
@@ -91,9 +91,9 @@ class BridgeAD(nn.Module):
                           else None)
         self.speed_profile = (SpeedProfileHead(config.t_plan, config.num_classes, config.num_commands,
                                                config.embed_dims) if config.plan_speed_head else None)
-        self.speed_profile_capped = (SpeedProfileHead(config.t_plan, config.num_classes, config.num_commands,
-                                                      config.embed_dims) if config.plan_speed_capped_head
-                                     else None)
+        self.speed_profile_capped = (ClearanceLimitHead(config.t_plan, config.num_classes,
+                                                        config.num_commands, config.embed_dims)
+                                     if config.plan_speed_capped_head else None)
         cached = min(config.t_mot, config.t_m2m + config.memory_frames)
         self.memory = MemoryQueue(config.memory_frames, cached, config.t_plan)
         self.criterion = BridgeADLoss(config)
@@ -190,7 +190,7 @@ class BridgeAD(nn.Module):
         mode_index = group.gather(1, best[:, None]).squeeze(1)                           # (B,)
         plan = plan_modes[torch.arange(b, device=dev), mode_index]                       # (B, T_plan, 2)
         boxes = geo.decode_boxes(anchor)                                                 # (B, N, 9)
-        path, progress, progress_expert, progress_capped = plan, None, None, None
+        path, progress, progress_expert, limit = plan, None, None, None
         if self.speed_profile is not None:
             # this testbed's learned speed profile along the chosen path (bridgead.model.speed_profile)
             inputs = head_inputs(path, ego_status.to(dev).float()[:, 0], command, boxes,
@@ -198,9 +198,9 @@ class BridgeAD(nn.Module):
                                  agent_valid)
             progress = progress_expert = self.speed_profile(**inputs)
             if self.speed_profile_capped is not None:
-                # the cautious head: the lesser distance at each step (both are non-decreasing)
-                progress_capped = self.speed_profile_capped(**inputs)
-                progress = torch.minimum(progress_expert, progress_capped)
+                # the cautious head's limit from the agents (both are non-decreasing)
+                limit = self.speed_profile_capped(**inputs)
+                progress = torch.minimum(progress_expert, limit)
             plan = drive_along(path.detach(), progress)
         return {
             "det": det_outputs,                        # per layer: anchor (B, N, 11), cls (B, N, classes)
@@ -219,7 +219,7 @@ class BridgeAD(nn.Module):
             "plan_path": path,                         # (B, T_plan, 2) the chosen mode, before the speed head
             "plan_progress": progress,                 # (B, T_plan) m, what the plan drives; None: no head
             "plan_progress_expert": progress_expert,   # (B, T_plan) m, the speed head's; None: no head
-            "plan_progress_capped": progress_capped,   # (B, T_plan) m, the cautious head's; None: none
+            "plan_progress_limit": limit,              # (B, T_plan) m, the cautious head's (+inf: none)
             "command": command,                        # (B,)
             "motion_queries": motion_q,                # (B, N, M, T_mot, C)
             "plan_queries": plan_q,                    # (B, Mp, T_plan, C)

@@ -68,9 +68,10 @@ class BridgeADConfig:
     # trained against the expert's progress in every frame
     # (bridgead.model.speed_profile.SpeedProfileHead): this testbed's addition, not the paper's.
     plan_speed_head: bool = False
-    # A second, cautious speed head beside it, trained against the expert's progress capped
-    # where the chosen path is blocked (bridgead.training.speed_targets); the plan drives at
-    # the lesser of the two heads' distances. Needs plan_speed_head. This testbed's addition.
+    # A cautious head beside it: per detected agent, a limit on the distance along the chosen
+    # path, trained against the expert's progress capped where the path is blocked
+    # (bridgead.model.speed_profile.ClearanceLimitHead, bridgead.training.speed_targets); the
+    # plan drives at the lesser of the two. Needs plan_speed_head. This testbed's addition.
     plan_speed_capped_head: bool = False
     # --- image encoder ---
     backbone_block: str = "bottleneck"       # "basic" (ResNet-18/34 style) or "bottleneck" (ResNet-50 style)

@@ -131,6 +131,30 @@ def progress_loss(progress: torch.Tensor, target: torch.Tensor, valid: torch.Ten
     return (per_step * w).sum() / w.sum().clamp(min=1.0)
 
 
+def _features(head: nn.Module, path: torch.Tensor, speed: torch.Tensor, command: torch.Tensor,
+              agent_xy: torch.Tensor, agent_future: torch.Tensor, agent_velocity: torch.Tensor,
+              agent_size: torch.Tensor, confidence: torch.Tensor, classes: torch.Tensor
+              ) -> tuple[torch.Tensor, torch.Tensor]:
+    """The heads' shared features: per agent (B, N, A) its path coordinates now and along its
+    predicted motion, confidence, class, velocity and size; the ego's (B, E) speed, command
+    and the path's own distances (scaled to O(1))."""
+    path, speed = path.detach(), speed.detach()
+    commands = F.one_hot(command.long(), head.num_commands).to(path)
+    own = step_lengths(path)                                                             # (B, T)
+    ego = torch.cat([(speed / V_SCALE_MPS)[:, None], commands, own.cumsum(dim=-1) / S_SCALE_M], dim=-1)
+    points = torch.cat([agent_xy[:, :, None], agent_future], dim=2).detach()             # (B, N, P, 2)
+    s, d = path_coordinates(points, path)
+    agents = torch.cat([s / S_SCALE_M, d / D_SCALE_M, confidence.detach()[..., None],
+                        F.one_hot(classes.long(), head.num_classes).to(path),
+                        agent_velocity.detach() / V_SCALE_MPS, agent_size.detach() / 5.0], dim=-1)
+    return agents, ego
+
+
+def _dims(t_plan: int, num_classes: int, num_commands: int) -> tuple[int, int]:
+    """(A, E): the sizes of _features' agent and ego features."""
+    return 2 * (t_plan + 1) + 1 + num_classes + 2 + 2, 1 + num_commands + t_plan
+
+
 class SpeedProfileHead(nn.Module):
     """The distance (m) the ego should have driven along the chosen path by each plan step,
     from the agents in that path's frame (a shared MLP per agent, conditioned on the ego
@@ -146,8 +170,7 @@ class SpeedProfileHead(nn.Module):
         self.t_plan = t_plan
         self.num_classes = num_classes
         self.num_commands = num_commands
-        agent_dims = 2 * (t_plan + 1) + 1 + num_classes + 2 + 2
-        ego_dims = 1 + num_commands + t_plan
+        agent_dims, ego_dims = _dims(t_plan, num_classes, num_commands)
         self.agent = mlp(agent_dims + ego_dims, hidden, hidden)
         self.out = mlp(hidden + ego_dims, hidden, t_plan)
         nn.init.zeros_(self.out[-1].weight)          # starts as the path's own distances
@@ -162,23 +185,74 @@ class SpeedProfileHead(nn.Module):
         agent_size (B, N, 2) length, width; confidence (B, N); classes (B, N);
         agent_valid (B, N) bool or None (all) -> progress (B, T) m, non-decreasing.
         (head_inputs builds these from the model's outputs.)"""
-        path, speed = path.detach(), speed.detach()
+        agents, ego = _features(self, path, speed, command, agent_xy, agent_future, agent_velocity,
+                                agent_size, confidence, classes)
         b, n = agent_xy.shape[:2]
-        commands = F.one_hot(command.long(), self.num_commands).to(path)
-        own = step_lengths(path)                                                         # (B, T)
-        ego = torch.cat([(speed / V_SCALE_MPS)[:, None], commands, own.cumsum(dim=-1) / S_SCALE_M], dim=-1)
-        points = torch.cat([agent_xy[:, :, None], agent_future], dim=2).detach()         # (B, N, P, 2)
-        s, d = path_coordinates(points, path)
-        agents = torch.cat([s / S_SCALE_M, d / D_SCALE_M, confidence.detach()[..., None],
-                            F.one_hot(classes.long(), self.num_classes).to(path),
-                            agent_velocity.detach() / V_SCALE_MPS, agent_size.detach() / 5.0], dim=-1)
         h = self.agent(torch.cat([agents, ego[:, None].expand(b, n, -1)], dim=-1))       # (B, N, H)
         if agent_valid is not None:
             h = h.masked_fill(~agent_valid[..., None], float("-inf"))
         pooled = h.amax(dim=1)
         pooled = torch.where(torch.isfinite(pooled), pooled, torch.zeros_like(pooled))   # no agent: zeros
         z = self.out(torch.cat([pooled, ego], dim=-1))                                   # (B, T)
-        return F.softplus(own + STEP_SCALE_M * z, beta=SHARPNESS).cumsum(dim=-1)
+        return F.softplus(step_lengths(path.detach()) + STEP_SCALE_M * z, beta=SHARPNESS).cumsum(dim=-1)
+
+
+LIMIT_SCALE_M = 5.0      # a unit of the limit head's output is 5 m of allowed distance
+LIMIT_START = 20.0       # an untrained limit is 5 m x softplus(20) = 100 m: nothing is held back
+
+
+class ClearanceLimitHead(nn.Module):
+    """The cautious head: for each detected agent, how far (m) along the chosen path the
+    ego may be at each plan step on account of that agent; the limit is the least over the
+    agents (held back at earlier steps by later ones, so it never decreases), +inf with
+    none. Its structure is that of its target (speed_targets: the expert's distance capped
+    by the first agent blocking the path): no agent, no limit. Why not a second
+    SpeedProfileHead on that target (measured, docs/training.md "Clearance-capped
+    targets"): its ego features alone let it learn a prior of slowing down, at left turns
+    where oncoming traffic often blocks the path in the data, and the control runs of
+    campaigns/ncap.yaml lost up to a quarter of their progress on an empty junction.
+    A shared MLP per agent, conditioned on the ego features, outputs 5 m x softplus(z +
+    LIMIT_START) per step; its last layer starts at zero, so every limit starts at 100 m
+    (and weight decay pulls it back there)."""
+
+    def __init__(self, t_plan: int, num_classes: int, num_commands: int, hidden: int) -> None:
+        super().__init__()
+        self.t_plan = t_plan
+        self.num_classes = num_classes
+        self.num_commands = num_commands
+        agent_dims, ego_dims = _dims(t_plan, num_classes, num_commands)
+        self.agent = mlp(agent_dims + ego_dims, hidden, t_plan)
+        nn.init.zeros_(self.agent[-1].weight)        # starts at 100 m, and weight decay pulls back there
+        nn.init.zeros_(self.agent[-1].bias)
+
+    def forward(self, path: torch.Tensor, speed: torch.Tensor, command: torch.Tensor,
+                agent_xy: torch.Tensor, agent_future: torch.Tensor, agent_velocity: torch.Tensor,
+                agent_size: torch.Tensor, confidence: torch.Tensor, classes: torch.Tensor,
+                agent_valid: torch.Tensor | None = None) -> torch.Tensor:
+        """The same inputs as SpeedProfileHead -> limit (B, T) m, non-decreasing, +inf
+        where no (valid) agent is given."""
+        agents, ego = _features(self, path, speed, command, agent_xy, agent_future, agent_velocity,
+                                agent_size, confidence, classes)
+        b, n = agent_xy.shape[:2]
+        z = self.agent(torch.cat([agents, ego[:, None].expand(b, n, -1)], dim=-1))       # (B, N, T)
+        limit = LIMIT_SCALE_M * F.softplus(z + LIMIT_START)
+        if agent_valid is not None:
+            limit = limit.masked_fill(~agent_valid[..., None], float("inf"))
+        least = limit.amin(dim=1) if n else torch.full((b, self.t_plan), float("inf")).to(path)   # (B, T)
+        return least.flip(-1).cummin(dim=-1).values.flip(-1)
+
+
+def limit_loss(limit: torch.Tensor, capped: torch.Tensor, expert: torch.Tensor,
+               valid: torch.Tensor) -> torch.Tensor:
+    """The cautious head's loss (m): limit (B, T) from ClearanceLimitHead, capped and expert
+    (B, T) the two targets (speed_targets), valid (B, T) as in progress_loss. Where the cap
+    binds (capped more than 0.5 m short of expert), smooth L1 of the limit against the
+    capped target; elsewhere only a limit short of the capped target is penalised, so
+    nothing teaches it to brake where the path is clear."""
+    binding = capped < expert - 0.5
+    error = torch.where(binding, limit - capped, F.relu(capped - limit))
+    finite = torch.where(torch.isfinite(error), error, torch.zeros_like(error))      # no agent: no term
+    return progress_loss(finite, torch.zeros_like(finite), valid)
 
 
 def drive_along(path: torch.Tensor, progress: torch.Tensor) -> torch.Tensor:

@@ -35,8 +35,8 @@ from bridgead.data.format import atomic_write_bytes, file_sha256, read_scene
 INPUT_KEYS = ("path", "speed", "command", "agent_xy", "agent_future", "agent_velocity", "agent_size",
               "confidence", "classes")
 TARGET_KEYS = ("ego_future", "ego_future_valid")
-# --target: the speed head on the expert's distance and a cautious head on the capped one
-# (the plan drives at the lesser; bridgead.training.speed_targets), or one head on either.
+# --target: the speed head on the expert's distance and the cautious limit head on the capped
+# one (the plan drives at the lesser; bridgead.training.speed_targets), or one speed head on either.
 TARGETS = ("both", "capped", "expert")
 HEAD_PREFIXES = ("speed_profile.", "speed_profile_capped.")
 
@@ -197,10 +197,11 @@ def _target_progress(shard: Path, arrays: dict[str, np.ndarray], kind: str) -> n
 # --- fitting --------------------------------------------------------------------------------
 def fit(head: torch.nn.Module, arrays: dict[str, np.ndarray], target: str, opts: SpeedHeadOptions,
         progress: bool = True) -> list[float]:
-    """Fit `head` on random minibatches of the cached frames against arrays[f"target_{target}"]
-    (AdamW, cosine schedule, no warm-up: the head is small and starts from scratch);
-    returns the per-step losses."""
-    from bridgead.model.speed_profile import progress_loss
+    """Fit `head` on random minibatches of the cached frames (AdamW, cosine schedule, no
+    warm-up: the head is small and starts from scratch); returns the per-step losses.
+    target "expert" or "capped": a SpeedProfileHead against arrays[f"target_{target}"];
+    "limit": the ClearanceLimitHead with limit_loss on both targets."""
+    from bridgead.model.speed_profile import limit_loss, progress_loss
     from bridgead.training.schedule import lr_factor
 
     data = {k: torch.as_tensor(v) for k, v in arrays.items()}
@@ -220,7 +221,11 @@ def fit(head: torch.nn.Module, arrays: dict[str, np.ndarray], target: str, opts:
         batch = {k: v[idx] for k, v in data.items()}
         predicted = head(**{k: batch[k].float() if batch[k].is_floating_point() else batch[k]
                             for k in INPUT_KEYS})
-        loss = progress_loss(predicted, batch[f"target_{target}"], batch["ego_future_valid"].bool())
+        valid = batch["ego_future_valid"].bool()
+        if target == "limit":
+            loss = limit_loss(predicted, batch["target_capped"], batch["target_expert"], valid)
+        else:
+            loss = progress_loss(predicted, batch[f"target_{target}"], valid)
         if not torch.isfinite(loss):
             raise FloatingPointError(f"non-finite speed-head loss at step {step}")
         optimizer.zero_grad()
@@ -239,8 +244,8 @@ def fit(head: torch.nn.Module, arrays: dict[str, np.ndarray], target: str, opts:
 
 def train_speed_head(opts: SpeedHeadOptions, progress: bool = True) -> dict:
     """Collect (or reuse) the cached inputs, fit new heads (TARGETS: `both` fits the speed
-    head on the expert's distance and the cautious head on the capped one), and write the
-    frozen model with them to opts.out; returns a summary."""
+    head on the expert's distance, then the cautious limit head on the capped one beside
+    it), and write the frozen model with them to opts.out; returns a summary."""
     from bridgead.model.bridgead import BridgeAD
     from bridgead.model.checkpoint import load_checkpoint, save_checkpoint
 
@@ -258,14 +263,13 @@ def train_speed_head(opts: SpeedHeadOptions, progress: bool = True) -> dict:
     missing = model.load_state_dict(frozen_state, strict=False)
     if missing.unexpected_keys or any(not k.startswith(HEAD_PREFIXES) for k in missing.missing_keys):
         raise ValueError(f"{opts.checkpoint}: weights do not match the model with a speed head")
-    heads = [("speed_profile", "expert" if both else opts.target)] + ([("speed_profile_capped", "capped")]
+    # `both`: the speed head on the expert's distance, then the cautious limit head beside it
+    heads = [("speed_profile", "expert" if both else opts.target)] + ([("speed_profile_capped", "limit")]
                                                                       if both else [])
-    fresh = {k: v.clone() for k, v in model.speed_profile.state_dict().items()}
     window = max(1, min(100, opts.steps // 4))          # loss means over the first / last steps
     fits = []
     for name, target in heads:
         head = getattr(model, name)
-        head.load_state_dict(fresh)
         t0 = time.perf_counter()
         losses = fit(head, arrays, target, opts, progress)
         fits.append({"head": name, "target": target, "loss_start": float(np.mean(losses[:window])),
