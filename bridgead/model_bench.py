@@ -52,7 +52,7 @@ def _inputs(config, frame: int, device):
 def measure(config_name: str, device: str, threads: int, frames: int, warmup: int,
             speed_head: bool = False) -> dict:
     """Run in the subprocess: latency (ms) of `frames` warm frames, parameters, peak memory
-    (speed_head: with the speed-profile head and the cautious head, as the shipped checkpoint
+    (speed_head: with the speed-profile head and the limit head, as the shipped checkpoint
     has them)."""
     import resource
 

@@ -28,7 +28,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="AdamW weight decay; it pulls the head towards the mode's own timing "
                              "(docs/training.md)")
     parser.add_argument("--target", choices=("both", "capped", "expert"), default="both",
-                        help="both: the speed head on the expert's distance and a cautious head on the "
+                        help="both: the speed head on the expert's distance and the limit head on the "
                              "distance capped where the chosen path is blocked, the plan driving at the "
                              "lesser (default); capped or expert: one head on that target")
     parser.add_argument("--seed", type=int, default=0)

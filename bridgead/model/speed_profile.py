@@ -202,15 +202,16 @@ LIMIT_START = 20.0       # an untrained limit is 5 m x softplus(20) = 100 m: not
 
 
 class ClearanceLimitHead(nn.Module):
-    """The cautious head: for each detected agent, how far (m) along the chosen path the
+    """The limit head: for each detected agent, how far (m) along the chosen path the
     ego may be at each plan step on account of that agent; the limit is the least over the
     agents (held back at earlier steps by later ones, so it never decreases), +inf with
     none. Its structure is that of its target (speed_targets: the expert's distance capped
     by the first agent blocking the path): no agent, no limit. Why not a second
     SpeedProfileHead on that target (measured, docs/training.md "Clearance-capped
-    targets"): its ego features alone let it learn a prior of slowing down, at left turns
-    where oncoming traffic often blocks the path in the data, and the control runs of
-    campaigns/ncap.yaml lost up to a quarter of their progress on an empty junction.
+    targets"): it braked more, but learnt to slow down at left turns with nothing in the
+    way (in the data oncoming traffic often blocks a left turn's path): an empty junction
+    of campaigns/ncap.yaml lost a quarter of its progress. The limit head is fitted only
+    where the cap binds, and elsewhere only kept from falling short (limit_loss).
     A shared MLP per agent, conditioned on the ego features, outputs 5 m x softplus(z +
     LIMIT_START) per step; its last layer starts at zero, so every limit starts at 100 m
     (and weight decay pulls it back there)."""
