@@ -131,31 +131,40 @@ def progress_loss(progress: torch.Tensor, target: torch.Tensor, valid: torch.Ten
     return (per_step * w).sum() / w.sum().clamp(min=1.0)
 
 
-def _features(head: nn.Module, path: torch.Tensor, speed: torch.Tensor, command: torch.Tensor,
-              agent_xy: torch.Tensor, agent_future: torch.Tensor, agent_velocity: torch.Tensor,
-              agent_size: torch.Tensor, confidence: torch.Tensor, classes: torch.Tensor
-              ) -> tuple[torch.Tensor, torch.Tensor]:
-    """The heads' shared features: per agent (B, N, A) its path coordinates now and along its
-    predicted motion, confidence, class, velocity and size; the ego's (B, E) speed, command
-    and the path's own distances (scaled to O(1))."""
-    path, speed = path.detach(), speed.detach()
-    commands = F.one_hot(command.long(), head.num_commands).to(path)
-    own = step_lengths(path)                                                             # (B, T)
-    ego = torch.cat([(speed / V_SCALE_MPS)[:, None], commands, own.cumsum(dim=-1) / S_SCALE_M], dim=-1)
-    points = torch.cat([agent_xy[:, :, None], agent_future], dim=2).detach()             # (B, N, P, 2)
-    s, d = path_coordinates(points, path)
-    agents = torch.cat([s / S_SCALE_M, d / D_SCALE_M, confidence.detach()[..., None],
-                        F.one_hot(classes.long(), head.num_classes).to(path),
-                        agent_velocity.detach() / V_SCALE_MPS, agent_size.detach() / 5.0], dim=-1)
-    return agents, ego
+class _PathAgentHead(nn.Module):
+    """What both heads share: the features of the agents in the chosen path's frame and of
+    the ego, and a shared MLP applied to each agent conditioned on the ego's."""
+
+    def __init__(self, t_plan: int, num_classes: int, num_commands: int) -> None:
+        super().__init__()
+        self.t_plan = t_plan
+        self.num_classes = num_classes
+        self.num_commands = num_commands
+        self.agent_dims = 2 * (t_plan + 1) + 1 + num_classes + 2 + 2
+        self.ego_dims = 1 + num_commands + t_plan
+
+    def per_agent(self, net: nn.Module, path: torch.Tensor, speed: torch.Tensor, command: torch.Tensor,
+                  agent_xy: torch.Tensor, agent_future: torch.Tensor, agent_velocity: torch.Tensor,
+                  agent_size: torch.Tensor, confidence: torch.Tensor, classes: torch.Tensor
+                  ) -> tuple[torch.Tensor, torch.Tensor]:
+        """net applied to each agent's features (its path coordinates now and along its
+        predicted motion, confidence, class, velocity, size) beside the ego's (speed,
+        command, the path's own distances), all scaled to O(1) -> (B, N, out), and the ego
+        features (B, E)."""
+        path, speed = path.detach(), speed.detach()
+        commands = F.one_hot(command.long(), self.num_commands).to(path)
+        own = step_lengths(path)                                                         # (B, T)
+        ego = torch.cat([(speed / V_SCALE_MPS)[:, None], commands, own.cumsum(dim=-1) / S_SCALE_M], dim=-1)
+        points = torch.cat([agent_xy[:, :, None], agent_future], dim=2).detach()         # (B, N, P, 2)
+        s, d = path_coordinates(points, path)
+        agents = torch.cat([s / S_SCALE_M, d / D_SCALE_M, confidence.detach()[..., None],
+                            F.one_hot(classes.long(), self.num_classes).to(path),
+                            agent_velocity.detach() / V_SCALE_MPS, agent_size.detach() / 5.0], dim=-1)
+        b, n = agent_xy.shape[:2]
+        return net(torch.cat([agents, ego[:, None].expand(b, n, -1)], dim=-1)), ego
 
 
-def _dims(t_plan: int, num_classes: int, num_commands: int) -> tuple[int, int]:
-    """(A, E): the sizes of _features' agent and ego features."""
-    return 2 * (t_plan + 1) + 1 + num_classes + 2 + 2, 1 + num_commands + t_plan
-
-
-class SpeedProfileHead(nn.Module):
+class SpeedProfileHead(_PathAgentHead):
     """The distance (m) the ego should have driven along the chosen path by each plan step,
     from the agents in that path's frame (a shared MLP per agent, conditioned on the ego
     features, then the maximum over agents) and the ego features (speed, command, the
@@ -166,13 +175,9 @@ class SpeedProfileHead(nn.Module):
     where the chosen mode is slower than the expert drove it to 1 and it never came back.)"""
 
     def __init__(self, t_plan: int, num_classes: int, num_commands: int, hidden: int) -> None:
-        super().__init__()
-        self.t_plan = t_plan
-        self.num_classes = num_classes
-        self.num_commands = num_commands
-        agent_dims, ego_dims = _dims(t_plan, num_classes, num_commands)
-        self.agent = mlp(agent_dims + ego_dims, hidden, hidden)
-        self.out = mlp(hidden + ego_dims, hidden, t_plan)
+        super().__init__(t_plan, num_classes, num_commands)
+        self.agent = mlp(self.agent_dims + self.ego_dims, hidden, hidden)
+        self.out = mlp(hidden + self.ego_dims, hidden, t_plan)
         nn.init.zeros_(self.out[-1].weight)          # starts as the path's own distances
         nn.init.zeros_(self.out[-1].bias)
 
@@ -185,10 +190,8 @@ class SpeedProfileHead(nn.Module):
         agent_size (B, N, 2) length, width; confidence (B, N); classes (B, N);
         agent_valid (B, N) bool or None (all) -> progress (B, T) m, non-decreasing.
         (head_inputs builds these from the model's outputs.)"""
-        agents, ego = _features(self, path, speed, command, agent_xy, agent_future, agent_velocity,
-                                agent_size, confidence, classes)
-        b, n = agent_xy.shape[:2]
-        h = self.agent(torch.cat([agents, ego[:, None].expand(b, n, -1)], dim=-1))       # (B, N, H)
+        h, ego = self.per_agent(self.agent, path, speed, command, agent_xy, agent_future, agent_velocity,
+                                agent_size, confidence, classes)                         # (B, N, H)
         if agent_valid is not None:
             h = h.masked_fill(~agent_valid[..., None], float("-inf"))
         pooled = h.amax(dim=1)
@@ -201,7 +204,7 @@ LIMIT_SCALE_M = 5.0      # a unit of the limit head's output is 5 m of allowed d
 LIMIT_START = 20.0       # an untrained limit is 5 m x softplus(20) = 100 m: nothing is held back
 
 
-class ClearanceLimitHead(nn.Module):
+class ClearanceLimitHead(_PathAgentHead):
     """The limit head: for each detected agent, how far (m) along the chosen path the
     ego may be at each plan step on account of that agent; the limit is the least over the
     agents (held back at earlier steps by later ones, so it never decreases), +inf with
@@ -217,12 +220,8 @@ class ClearanceLimitHead(nn.Module):
     (and weight decay pulls it back there)."""
 
     def __init__(self, t_plan: int, num_classes: int, num_commands: int, hidden: int) -> None:
-        super().__init__()
-        self.t_plan = t_plan
-        self.num_classes = num_classes
-        self.num_commands = num_commands
-        agent_dims, ego_dims = _dims(t_plan, num_classes, num_commands)
-        self.agent = mlp(agent_dims + ego_dims, hidden, t_plan)
+        super().__init__(t_plan, num_classes, num_commands)
+        self.agent = mlp(self.agent_dims + self.ego_dims, hidden, t_plan)
         nn.init.zeros_(self.agent[-1].weight)        # starts at 100 m, and weight decay pulls back there
         nn.init.zeros_(self.agent[-1].bias)
 
@@ -232,10 +231,9 @@ class ClearanceLimitHead(nn.Module):
                 agent_valid: torch.Tensor | None = None) -> torch.Tensor:
         """The same inputs as SpeedProfileHead -> limit (B, T) m, non-decreasing, +inf
         where no (valid) agent is given."""
-        agents, ego = _features(self, path, speed, command, agent_xy, agent_future, agent_velocity,
-                                agent_size, confidence, classes)
+        z, _ = self.per_agent(self.agent, path, speed, command, agent_xy, agent_future, agent_velocity,
+                              agent_size, confidence, classes)                           # (B, N, T)
         b, n = agent_xy.shape[:2]
-        z = self.agent(torch.cat([agents, ego[:, None].expand(b, n, -1)], dim=-1))       # (B, N, T)
         limit = LIMIT_SCALE_M * F.softplus(z + LIMIT_START)
         if agent_valid is not None:
             limit = limit.masked_fill(~agent_valid[..., None], float("inf"))
