@@ -71,11 +71,25 @@ def _agents(b: int = 1):
                 classes=torch.zeros(b, 2, dtype=torch.long))
 
 
-def test_head_learns_to_stop_for_an_agent_in_the_path():
+def _empty_scene_targets(ego_future: torch.Tensor) -> dict:
+    """Stage-2 targets of B frames with no agents and no map: only the expert's future counts."""
+    b = ego_future.shape[0]
+    return {"ego_future": ego_future, "ego_future_valid": torch.ones(b, T, dtype=torch.bool),
+            "gt_boxes": [torch.zeros(0, 9)] * b, "gt_classes": [torch.zeros(0, dtype=torch.long)] * b,
+            "gt_map": [[]] * b, "gt_map_classes": [torch.zeros(0, dtype=torch.long)] * b,
+            "gt_future": [torch.zeros(0, 12, 2)] * b,
+            "gt_future_valid": [torch.zeros(0, 12, dtype=torch.bool)] * b}
+
+
+def _untrained(head_class: type) -> tuple[torch.nn.Module, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """A fresh head (seed 0) and the scene of the learning tests: a path at 10 m/s, the
+    ego's speed and the straight-on command."""
     torch.manual_seed(0)
-    head = SpeedProfileHead(T, 6, 3, 16)
-    path = _straight(10.0)
-    speed, command = torch.tensor([10.0]), torch.tensor([2])
+    return head_class(T, 6, 3, 16), _straight(10.0), torch.tensor([10.0]), torch.tensor([2])
+
+
+def test_head_learns_to_stop_for_an_agent_in_the_path():
+    head, path, speed, command = _untrained(SpeedProfileHead)
     start = head(path, speed, command, agent_valid=None, **_agents())
     assert start.shape == (1, T)
     assert torch.allclose(start, arc_lengths(path), atol=1e-4)        # untrained: the path's own distances
@@ -127,11 +141,7 @@ def test_model_with_the_speed_head_retimes_the_chosen_mode_and_trains_only_the_h
     model.reset_memory()
     out = model(**inputs)
     expert = _straight(4.0, b=2)
-    targets = {"ego_future": expert, "ego_future_valid": torch.ones(2, T, dtype=torch.bool),
-               "gt_boxes": [torch.zeros(0, 9)] * 2, "gt_classes": [torch.zeros(0, dtype=torch.long)] * 2,
-               "gt_map": [[]] * 2, "gt_map_classes": [torch.zeros(0, dtype=torch.long)] * 2,
-               "gt_future": [torch.zeros(0, 12, 2)] * 2,
-               "gt_future_valid": [torch.zeros(0, 12, dtype=torch.bool)] * 2}
+    targets = _empty_scene_targets(expert)
     losses = model.loss(out, targets, stage=2)
     want = torch.nn.functional.smooth_l1_loss(out["plan_progress"], arc_lengths(expert))
     direct = progress_loss(out["plan_progress"], arc_lengths(expert), torch.ones(2, T, dtype=torch.bool))
@@ -165,16 +175,12 @@ def test_with_the_cautious_head_the_plan_drives_at_the_lesser_distance():
     assert bool((limit < expert).all())
     assert torch.equal(out["plan_progress"], torch.minimum(expert, limit))
     assert torch.allclose(out["plan"], drive_along(out["plan_path"], limit), atol=1e-5)
-    # The end-to-end loss trains the speed head only; the cautious head is fitted by
+    # The end-to-end loss trains the speed head only; the limit head is fitted by
     # train-speed-head (its capped target needs the ground truth along the chosen path).
     model.train()
     model.reset_memory()
     out = model(**inputs)
-    targets = {"ego_future": _straight(4.0, b=2), "ego_future_valid": torch.ones(2, T, dtype=torch.bool),
-               "gt_boxes": [torch.zeros(0, 9)] * 2, "gt_classes": [torch.zeros(0, dtype=torch.long)] * 2,
-               "gt_map": [[]] * 2, "gt_map_classes": [torch.zeros(0, dtype=torch.long)] * 2,
-               "gt_future": [torch.zeros(0, 12, 2)] * 2,
-               "gt_future_valid": [torch.zeros(0, 12, dtype=torch.bool)] * 2}
+    targets = _empty_scene_targets(_straight(4.0, b=2))
     model.zero_grad()
     model.loss(out, targets, stage=2)["plan_speed"].backward()
     grads = {name.split(".")[0] for name, p in model.named_parameters()
@@ -185,10 +191,7 @@ def test_with_the_cautious_head_the_plan_drives_at_the_lesser_distance():
 
 
 def test_limit_head_learns_to_hold_back_for_an_agent_in_the_path_and_never_without_one():
-    torch.manual_seed(0)
-    head = ClearanceLimitHead(T, 6, 3, 16)
-    path = _straight(10.0)
-    speed, command = torch.tensor([10.0]), torch.tensor([2])
+    head, path, speed, command = _untrained(ClearanceLimitHead)
     start = head(path, speed, command, agent_valid=None, **_agents())
     assert torch.allclose(start, torch.full((1, T), 5.0 * LIMIT_START), rtol=1e-4)    # untrained: 100 m
     nobody = torch.zeros(1, 2, dtype=torch.bool)

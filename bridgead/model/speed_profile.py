@@ -243,7 +243,7 @@ class ClearanceLimitHead(_PathAgentHead):
 
 def limit_loss(limit: torch.Tensor, capped: torch.Tensor, expert: torch.Tensor,
                valid: torch.Tensor) -> torch.Tensor:
-    """The cautious head's loss (m): limit (B, T) from ClearanceLimitHead, capped and expert
+    """The limit head's loss (m): limit (B, T) from ClearanceLimitHead, capped and expert
     (B, T) the two targets (speed_targets), valid (B, T) as in progress_loss. Where the cap
     binds (capped more than 0.5 m short of expert), smooth L1 of the limit against the
     capped target; elsewhere only a limit short of the capped target is penalised, so

@@ -175,19 +175,20 @@ def collect(opts: SpeedHeadOptions, progress: bool = True) -> tuple[dict[str, np
             loaded[i] = arrays
     parts = [loaded[i] for i in range(len(shards))]
     stacked = {k: np.concatenate([p[k] for p in parts]) for k in INPUT_KEYS + TARGET_KEYS}
-    for kind in ("expert", "capped"):
-        targets = [_target_progress(path, parts[i], kind) for i, (path, _) in enumerate(shards)]
-        stacked[f"target_{kind}"] = np.concatenate(targets).astype(np.float32)
+    from bridgead.model.speed_profile import arc_lengths
+
+    expert = arc_lengths(torch.as_tensor(stacked["ego_future"], dtype=torch.float64))
+    stacked["target_expert"] = expert.numpy().astype(np.float32)
+    if opts.target != "expert":          # only the capped target reads the shards again
+        capped = [_capped_progress(path, parts[i]) for i, (path, _) in enumerate(shards)]
+        stacked["target_capped"] = np.concatenate(capped).astype(np.float32)
     return stacked, time.perf_counter() - t0
 
 
-def _target_progress(shard: Path, arrays: dict[str, np.ndarray], kind: str) -> np.ndarray:
-    """(F, T) one scene's target distances: the expert's ("expert") or capped where the
-    chosen path is blocked ("capped", bridgead.training.speed_targets)."""
+def _capped_progress(shard: Path, arrays: dict[str, np.ndarray]) -> np.ndarray:
+    """(F, T) one scene's capped target distances (bridgead.training.speed_targets)."""
     from bridgead.training.speed_targets import capped_progress, clear_distance
 
-    if kind == "expert":
-        return capped_progress(arrays["ego_future"], np.full(arrays["ego_future_valid"].shape, np.inf))
     frames = read_scene(shard, verify=True)
     if len(frames) != len(arrays["path"]):
         raise RuntimeError(f"{shard}: {len(frames)} frames, but its cache file has {len(arrays['path'])}")
