@@ -261,3 +261,47 @@ def test_head_inputs_keep_the_attended_agents_with_their_most_likely_paths():
     every = head_inputs(_straight(), torch.ones(1), torch.ones(1), boxes[:1], offsets[:1], scores[:1],
                         torch.rand(1, n), torch.zeros(1, n, dtype=torch.long), None)
     assert every["agent_xy"].shape == (1, n, 2)                              # no mask: all agents
+
+
+def test_with_tracked_velocities_the_limit_head_tells_an_oncoming_car_from_a_leading_one():
+    # Two scenes the box velocity cannot separate (both say +9 m/s, moving away): in one the
+    # car is really coming head-on (tracked -8 m/s) and the ego must stop short of it, in the
+    # other it leads (tracked +9 m/s) and the ego drives on.
+    torch.manual_seed(0)
+    head = ClearanceLimitHead(T, 6, 3, 16, track_velocity=True)
+    path, speed, command = _straight(10.0), torch.tensor([10.0]), torch.tensor([2])
+    scene = {**_agents(), "agent_velocity": torch.tensor([[[9.0, 0.0], [0.0, 0.0]]]),
+             "agent_tracked": torch.ones(1, 2, dtype=torch.bool)}
+    oncoming = {**scene, "agent_track_velocity": torch.tensor([[[-8.0, 0.0], [0.0, 0.0]]])}
+    leading = {**scene, "agent_track_velocity": torch.tensor([[[9.0, 0.0], [0.0, 0.0]]])}
+    with pytest.raises(ValueError, match="tracked velocities"):
+        head(path, speed, command, **_agents())
+    stop_target, drive_target = torch.zeros(1, T), arc_lengths(path)
+    opt = torch.optim.Adam(head.parameters(), lr=1e-2)
+    for _ in range(300):
+        loss = (limit_loss(head(path, speed, command, **oncoming), stop_target, drive_target,
+                           torch.ones(1, T, dtype=torch.bool))
+                + limit_loss(head(path, speed, command, **leading), drive_target, drive_target,
+                             torch.ones(1, T, dtype=torch.bool)))
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    with torch.no_grad():
+        assert float(head(path, speed, command, **oncoming)[0, -1]) < 3.0
+        assert float(head(path, speed, command, **leading)[0, -1]) > 29.0
+
+
+def test_model_with_tracked_velocities_gives_them_to_both_heads():
+    cfg = get_config("cpu").replace(plan_speed_head=True, plan_speed_capped_head=True,
+                                    plan_head_track_velocity=True)
+    torch.manual_seed(0)
+    model = BridgeAD(cfg).eval()
+    assert model.speed_profile.track_velocity and model.speed_profile_capped.track_velocity
+    with torch.no_grad():
+        for frame in range(2):                                     # the second frame has tracks
+            out = model(**model_inputs(cfg, batch=2, frame=frame, speed=10.0))
+            assert torch.isfinite(out["plan"]).all()
+            # untrained: the path's own timing (the limit starts at 100 m)
+            assert torch.allclose(out["plan_progress"], arc_lengths(out["plan_path"]), atol=1e-3)
+    with pytest.raises(ValueError, match="needs plan_speed_head"):
+        get_config("cpu").replace(plan_head_track_velocity=True)

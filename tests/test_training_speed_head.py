@@ -14,6 +14,7 @@ from bridgead.model.checkpoint import load_checkpoint, read_checkpoint
 from bridgead.training.speed_head import (
     HEAD_PREFIXES,
     INPUT_KEYS,
+    TRACK_KEYS,
     SpeedHeadOptions,
     collect,
     train_speed_head,
@@ -179,3 +180,46 @@ def test_one_head_on_either_target_or_the_speed_head_and_the_limit_head(pipeline
                                     torch.as_tensor(arrays["target_expert"]),
                                     torch.as_tensor(arrays["ego_future_valid"])))
     assert loss(model.speed_profile_capped) < loss(fresh)
+
+
+def test_a_cache_file_written_before_an_input_was_added_is_recomputed(pipeline, tmp_path):
+    opts = _options(pipeline, tmp_path)
+    first, _ = collect(opts, progress=False)
+    victim = sorted(opts.cache.rglob("*.npz"))[0]
+    with np.load(victim) as data:
+        old = {k: data[k] for k in data.files if k != "agent_size"}
+    np.savez(victim.with_suffix(""), **old)                    # np.savez adds the .npz back
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        again, _ = collect(opts, progress=False)
+    assert any("without agent_size" in str(w.message) for w in caught)
+    assert np.array_equal(again["agent_size"], first["agent_size"])
+
+
+def test_with_track_velocity_both_heads_read_the_tracked_velocities(pipeline, tmp_path):
+    opts = _options(pipeline, tmp_path, track_velocity=True)
+    summary = train_speed_head(opts, progress=False)
+    assert summary["track_velocity"] and summary["loss_end"] < summary["loss_start"]
+    model, _ = load_checkpoint(opts.out)
+    assert model.config.plan_head_track_velocity
+    assert model.speed_profile.track_velocity and model.speed_profile_capped.track_velocity
+    # The displacement velocities derived from the cache and the shards' poses are those the
+    # model computes for its heads when it plays the scene.
+    arrays, _ = collect(opts, progress=False)
+    from bridgead.data.batching import frames_to_batch
+    from bridgead.data.stream import SceneDataset
+
+    seen = []
+    model.speed_profile.register_forward_hook(lambda _m, _a, kwargs, _o: seen.append(kwargs),
+                                              with_kwargs=True)
+    cfg = model.config
+    model.reset_memory()
+    with torch.no_grad():
+        for frame in SceneDataset(pipeline[0]).scene(0):
+            size = (cfg.image_width, cfg.image_height)
+            inputs, _ = frames_to_batch([frame], size, cfg.ego_status_dim, "cpu")
+            model(**inputs)
+    assert not seen[0]["agent_tracked"].any() and arrays["agent_tracked"][0].sum() == 0   # first frame
+    for i, kwargs in enumerate(seen):
+        for key in TRACK_KEYS:
+            assert np.allclose(kwargs[key][0].numpy(), arrays[key][i], atol=1e-5), (i, key)

@@ -31,6 +31,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="both: the speed head on the expert's distance and the limit head on the "
                              "distance capped where the chosen path is blocked, the plan driving at the "
                              "lesser (default); capped or expert: one head on that target")
+    parser.add_argument("--track-velocity", action="store_true",
+                        help="the heads also read each agent's velocity from its tracked displacement "
+                             "between frames (docs/training.md, \"Tracked velocities\")")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--workers", type=int, default=2, help="processes playing scenes through the model")
     parser.add_argument("--threads", type=int, default=None, help="torch CPU threads per process")
@@ -45,7 +48,8 @@ def main(args: argparse.Namespace) -> int:
         opts = SpeedHeadOptions(data=tuple(args.data), checkpoint=args.checkpoint, out=args.out, cache=cache,
                                 steps=args.steps, batch_size=args.batch_size, lr=args.lr,
                                 weight_decay=args.weight_decay, seed=args.seed, workers=args.workers,
-                                threads=args.threads, target=args.target).validate()
+                                threads=args.threads, target=args.target,
+                                track_velocity=args.track_velocity).validate()
         summary = train_speed_head(opts)
     except (FileNotFoundError, ValueError, FloatingPointError) as exc:
         print(f"bridgead train-speed-head: {exc}", file=sys.stderr)

@@ -20,6 +20,7 @@ from bridgead.model.backbone import ImageEncoder, load_torchvision_resnet
 from bridgead.model.clearance import ClearanceBrake, ClearanceScore, mode_occupancy
 from bridgead.model.config import BridgeADConfig
 from bridgead.model.detection import DetectionDecoder
+from bridgead.model.displacement import DisplacementTracker
 from bridgead.model.instance_bank import InstanceBank
 from bridgead.model.layers import mlp
 from bridgead.model.losses import BridgeADLoss
@@ -89,11 +90,11 @@ class BridgeAD(nn.Module):
         self.brake = ClearanceBrake(config.t_plan, config.embed_dims) if config.plan_clearance_brake else None
         self.clearance = (ClearanceScore(config.t_plan, config.embed_dims) if config.plan_clearance_score
                           else None)
-        self.speed_profile = (SpeedProfileHead(config.t_plan, config.num_classes, config.num_commands,
-                                               config.embed_dims) if config.plan_speed_head else None)
-        self.speed_profile_capped = (ClearanceLimitHead(config.t_plan, config.num_classes,
-                                                        config.num_commands, config.embed_dims)
-                                     if config.plan_speed_capped_head else None)
+        head_args = (config.t_plan, config.num_classes, config.num_commands, config.embed_dims,
+                     config.plan_head_track_velocity)
+        self.speed_profile = SpeedProfileHead(*head_args) if config.plan_speed_head else None
+        self.speed_profile_capped = ClearanceLimitHead(*head_args) if config.plan_speed_capped_head else None
+        self.displacement = DisplacementTracker() if config.plan_head_track_velocity else None
         cached = min(config.t_mot, config.t_m2m + config.memory_frames)
         self.memory = MemoryQueue(config.memory_frames, cached, config.t_plan)
         self.criterion = BridgeADLoss(config)
@@ -105,6 +106,8 @@ class BridgeAD(nn.Module):
             mask = torch.as_tensor(mask, dtype=torch.bool).reshape(-1)
         self.instance_bank.reset(mask)
         self.memory.reset(mask)
+        if self.displacement is not None:
+            self.displacement.reset(mask)
 
     def detach_memory(self) -> None:
         """The memory queue and instance bank store detached tensors already; kept for trainers."""
@@ -196,6 +199,10 @@ class BridgeAD(nn.Module):
             inputs = head_inputs(path, ego_status.to(dev).float()[:, 0], command, boxes,
                                  motion_offsets, motion_scores, confidence.values, confidence.indices,
                                  agent_valid)
+            if self.displacement is not None:
+                # the agents' velocities from their displacement since the last frame (displacement.py)
+                inputs["agent_track_velocity"], inputs["agent_tracked"] = self.displacement(
+                    inputs["agent_xy"], inputs["agent_velocity"], ego2world, timestamp)
             progress = progress_expert = self.speed_profile(**inputs)
             if self.speed_profile_capped is not None:
                 # the limit head's limit from the agents (both are non-decreasing)

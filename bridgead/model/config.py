@@ -73,6 +73,9 @@ class BridgeADConfig:
     # (bridgead.model.speed_profile.ClearanceLimitHead, bridgead.training.speed_targets); the
     # plan drives at the lesser of the two. Needs plan_speed_head. This testbed's addition.
     plan_speed_capped_head: bool = False
+    # Both heads also read each agent's velocity from its tracked displacement between frames
+    # (bridgead.model.instance_bank.InstanceBank.track_velocity). This testbed's addition.
+    plan_head_track_velocity: bool = False
     # --- image encoder ---
     backbone_block: str = "bottleneck"       # "basic" (ResNet-18/34 style) or "bottleneck" (ResNet-50 style)
     backbone_layers: tuple[int, ...] = (3, 4, 6, 3)
@@ -143,6 +146,8 @@ class BridgeADConfig:
             problems.append("plan_cruise_prior needs the speed in ego_status (ego_status_dim >= 1)")
         if self.plan_speed_capped_head and not self.plan_speed_head:
             problems.append("plan_speed_capped_head needs plan_speed_head (it is the second of two heads)")
+        if self.plan_head_track_velocity and not self.plan_speed_head:
+            problems.append("plan_head_track_velocity needs plan_speed_head (it is a feature of the heads)")
         if self.backbone_block not in ("basic", "bottleneck"):
             problems.append(f"backbone_block {self.backbone_block!r} is not 'basic' or 'bottleneck'")
         if len(self.backbone_layers) != 4 or len(self.backbone_widths) != 4:
@@ -241,7 +246,7 @@ ABLATIONS: dict[str, dict[str, object]] = {
 VARIANT_FIELDS = frozenset({field for change in ABLATIONS.values() for field in change}
                            | {"plan_cruise_prior", "agent_topk", "plan_score_loss", "plan_score_temperature",
                               "plan_clearance_score", "plan_clearance_brake",
-                              "plan_speed_head", "plan_speed_capped_head"})
+                              "plan_speed_head", "plan_speed_capped_head", "plan_head_track_velocity"})
 
 
 def get_config(name: str, **overrides: object) -> BridgeADConfig:

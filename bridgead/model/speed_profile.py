@@ -133,22 +133,28 @@ def progress_loss(progress: torch.Tensor, target: torch.Tensor, valid: torch.Ten
 
 class _PathAgentHead(nn.Module):
     """What both heads share: the features of the agents in the chosen path's frame and of
-    the ego, and a shared MLP applied to each agent conditioned on the ego's."""
+    the ego, and a shared MLP applied to each agent conditioned on the ego's.
+    track_velocity: each agent also gets its velocity from its tracked displacement and
+    whether it has one (InstanceBank.track_velocity; BridgeADConfig.plan_head_track_velocity)."""
 
-    def __init__(self, t_plan: int, num_classes: int, num_commands: int) -> None:
+    def __init__(self, t_plan: int, num_classes: int, num_commands: int,
+                 track_velocity: bool = False) -> None:
         super().__init__()
         self.t_plan = t_plan
         self.num_classes = num_classes
         self.num_commands = num_commands
-        self.agent_dims = 2 * (t_plan + 1) + 1 + num_classes + 2 + 2
+        self.track_velocity = track_velocity
+        self.agent_dims = 2 * (t_plan + 1) + 1 + num_classes + 2 + 2 + (3 if track_velocity else 0)
         self.ego_dims = 1 + num_commands + t_plan
 
     def per_agent(self, net: nn.Module, path: torch.Tensor, speed: torch.Tensor, command: torch.Tensor,
                   agent_xy: torch.Tensor, agent_future: torch.Tensor, agent_velocity: torch.Tensor,
-                  agent_size: torch.Tensor, confidence: torch.Tensor, classes: torch.Tensor
+                  agent_size: torch.Tensor, confidence: torch.Tensor, classes: torch.Tensor,
+                  agent_track_velocity: torch.Tensor | None = None, agent_tracked: torch.Tensor | None = None
                   ) -> tuple[torch.Tensor, torch.Tensor]:
         """net applied to each agent's features (its path coordinates now and along its
-        predicted motion, confidence, class, velocity, size) beside the ego's (speed,
+        predicted motion, confidence, class, velocity, size, and with track_velocity its
+        tracked velocity (B, N, 2) and whether tracked (B, N)) beside the ego's (speed,
         command, the path's own distances), all scaled to O(1) -> (B, N, out), and the ego
         features (B, E)."""
         path, speed = path.detach(), speed.detach()
@@ -160,6 +166,12 @@ class _PathAgentHead(nn.Module):
         agents = torch.cat([s / S_SCALE_M, d / D_SCALE_M, confidence.detach()[..., None],
                             F.one_hot(classes.long(), self.num_classes).to(path),
                             agent_velocity.detach() / V_SCALE_MPS, agent_size.detach() / 5.0], dim=-1)
+        if self.track_velocity:
+            if agent_track_velocity is None or agent_tracked is None:
+                raise ValueError("this head reads tracked velocities: give agent_track_velocity and "
+                                 "agent_tracked")
+            agents = torch.cat([agents, agent_track_velocity.detach() / V_SCALE_MPS,
+                                agent_tracked.detach()[..., None].to(path)], dim=-1)
         b, n = agent_xy.shape[:2]
         return net(torch.cat([agents, ego[:, None].expand(b, n, -1)], dim=-1)), ego
 
@@ -174,8 +186,9 @@ class SpeedProfileHead(_PathAgentHead):
     factor of the path's progress capped at 1 saturated instead: measured, the frames
     where the chosen mode is slower than the expert drove it to 1 and it never came back.)"""
 
-    def __init__(self, t_plan: int, num_classes: int, num_commands: int, hidden: int) -> None:
-        super().__init__(t_plan, num_classes, num_commands)
+    def __init__(self, t_plan: int, num_classes: int, num_commands: int, hidden: int,
+                 track_velocity: bool = False) -> None:
+        super().__init__(t_plan, num_classes, num_commands, track_velocity)
         self.agent = mlp(self.agent_dims + self.ego_dims, hidden, hidden)
         self.out = mlp(hidden + self.ego_dims, hidden, t_plan)
         nn.init.zeros_(self.out[-1].weight)          # starts as the path's own distances
@@ -184,14 +197,18 @@ class SpeedProfileHead(_PathAgentHead):
     def forward(self, path: torch.Tensor, speed: torch.Tensor, command: torch.Tensor,
                 agent_xy: torch.Tensor, agent_future: torch.Tensor, agent_velocity: torch.Tensor,
                 agent_size: torch.Tensor, confidence: torch.Tensor, classes: torch.Tensor,
-                agent_valid: torch.Tensor | None = None) -> torch.Tensor:
+                agent_valid: torch.Tensor | None = None, agent_track_velocity: torch.Tensor | None = None,
+                agent_tracked: torch.Tensor | None = None) -> torch.Tensor:
         """path (B, T, 2) chosen plan; speed (B,) m/s; command (B,); agent_xy (B, N, 2);
         agent_future (B, N, T, 2) predicted centres; agent_velocity (B, N, 2) m/s;
         agent_size (B, N, 2) length, width; confidence (B, N); classes (B, N);
-        agent_valid (B, N) bool or None (all) -> progress (B, T) m, non-decreasing.
+        agent_valid (B, N) bool or None (all); agent_track_velocity (B, N, 2) m/s and
+        agent_tracked (B, N), read only by a head built with track_velocity
+        -> progress (B, T) m, non-decreasing.
         (head_inputs builds these from the model's outputs.)"""
         h, ego = self.per_agent(self.agent, path, speed, command, agent_xy, agent_future, agent_velocity,
-                                agent_size, confidence, classes)                         # (B, N, H)
+                                agent_size, confidence, classes, agent_track_velocity,
+                                agent_tracked)                                           # (B, N, H)
         if agent_valid is not None:
             h = h.masked_fill(~agent_valid[..., None], float("-inf"))
         pooled = h.amax(dim=1)
@@ -219,8 +236,9 @@ class ClearanceLimitHead(_PathAgentHead):
     LIMIT_START) per step; its last layer starts at zero, so every limit starts at 100 m
     (and weight decay pulls it back there)."""
 
-    def __init__(self, t_plan: int, num_classes: int, num_commands: int, hidden: int) -> None:
-        super().__init__(t_plan, num_classes, num_commands)
+    def __init__(self, t_plan: int, num_classes: int, num_commands: int, hidden: int,
+                 track_velocity: bool = False) -> None:
+        super().__init__(t_plan, num_classes, num_commands, track_velocity)
         self.agent = mlp(self.agent_dims + self.ego_dims, hidden, t_plan)
         nn.init.zeros_(self.agent[-1].weight)        # starts at 100 m, and weight decay pulls back there
         nn.init.zeros_(self.agent[-1].bias)
@@ -228,11 +246,13 @@ class ClearanceLimitHead(_PathAgentHead):
     def forward(self, path: torch.Tensor, speed: torch.Tensor, command: torch.Tensor,
                 agent_xy: torch.Tensor, agent_future: torch.Tensor, agent_velocity: torch.Tensor,
                 agent_size: torch.Tensor, confidence: torch.Tensor, classes: torch.Tensor,
-                agent_valid: torch.Tensor | None = None) -> torch.Tensor:
+                agent_valid: torch.Tensor | None = None, agent_track_velocity: torch.Tensor | None = None,
+                agent_tracked: torch.Tensor | None = None) -> torch.Tensor:
         """The same inputs as SpeedProfileHead -> limit (B, T) m, non-decreasing, +inf
         where no (valid) agent is given."""
         z, _ = self.per_agent(self.agent, path, speed, command, agent_xy, agent_future, agent_velocity,
-                              agent_size, confidence, classes)                           # (B, N, T)
+                              agent_size, confidence, classes, agent_track_velocity,
+                              agent_tracked)                                             # (B, N, T)
         b, n = agent_xy.shape[:2]
         limit = LIMIT_SCALE_M * F.softplus(z + LIMIT_START)
         if agent_valid is not None:

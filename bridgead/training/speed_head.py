@@ -35,6 +35,9 @@ from bridgead.data.format import atomic_write_bytes, file_sha256, read_scene
 INPUT_KEYS = ("path", "speed", "command", "agent_xy", "agent_future", "agent_velocity", "agent_size",
               "confidence", "classes")
 TARGET_KEYS = ("ego_future", "ego_future_valid")
+# Inputs derived from the cached ones and the shards' poses when the heads read displacement
+# velocities (bridgead.model.displacement), as the model derives them at run time.
+TRACK_KEYS = ("agent_track_velocity", "agent_tracked")
 # --target: the speed head on the expert's distance and the cautious limit head on the capped
 # one (the plan drives at the lesser; bridgead.training.speed_targets), or one speed head on either.
 TARGETS = ("both", "capped", "expert")
@@ -55,6 +58,7 @@ class SpeedHeadOptions:
     workers: int = 2
     threads: int | None = None
     target: str = "both"
+    track_velocity: bool = False       # the heads also read tracked velocities (InstanceBank.track_velocity)
 
     def validate(self) -> SpeedHeadOptions:
         problems = []
@@ -125,9 +129,13 @@ def load_cached(path: Path) -> dict[str, np.ndarray] | None:
     """A cache file's arrays, or None (with a warning) when it is unreadable or incomplete."""
     try:
         with np.load(path) as data:
-            arrays = {k: data[k] for k in INPUT_KEYS + TARGET_KEYS}
+            missing = [k for k in INPUT_KEYS + TARGET_KEYS if k not in data.files]
+            arrays = {} if missing else {k: data[k] for k in INPUT_KEYS + TARGET_KEYS}
     except Exception as exc:            # a truncated or foreign file: recompute it
         warnings.warn(f"{path}: unreadable speed-head cache file ({exc}); recomputing it", stacklevel=2)
+        return None
+    if missing:                         # written before an input was added: recompute it
+        warnings.warn(f"{path}: cache file without {', '.join(missing)}; recomputing it", stacklevel=2)
         return None
     if len({len(v) for v in arrays.values()}) != 1:
         warnings.warn(f"{path}: cache arrays of different lengths; recomputing it", stacklevel=2)
@@ -179,20 +187,49 @@ def collect(opts: SpeedHeadOptions, progress: bool = True) -> tuple[dict[str, np
 
     expert = arc_lengths(torch.as_tensor(stacked["ego_future"], dtype=torch.float64))
     stacked["target_expert"] = expert.numpy().astype(np.float32)
-    if opts.target != "expert":          # only the capped target reads the shards again
-        capped = [_capped_progress(path, parts[i]) for i, (path, _) in enumerate(shards)]
-        stacked["target_capped"] = np.concatenate(capped).astype(np.float32)
+    capped, track = opts.target != "expert", opts.track_velocity
+    if capped or track:                  # these read the shards again (ground truth, poses)
+        extras = [_scene_extras(path, parts[i], capped, track) for i, (path, _) in enumerate(shards)]
+        for key in extras[0]:
+            stacked[key] = np.concatenate([e[key] for e in extras])
     return stacked, time.perf_counter() - t0
 
 
-def _capped_progress(shard: Path, arrays: dict[str, np.ndarray]) -> np.ndarray:
-    """(F, T) one scene's capped target distances (bridgead.training.speed_targets)."""
+def _scene_extras(shard: Path, arrays: dict[str, np.ndarray], capped: bool,
+                  track: bool) -> dict[str, np.ndarray]:
+    """One scene's capped target distances (F, T) (bridgead.training.speed_targets) and/or
+    its agents' displacement velocities (scene_track_velocity)."""
     from bridgead.training.speed_targets import capped_progress, clear_distance
 
     frames = read_scene(shard, verify=True)
     if len(frames) != len(arrays["path"]):
         raise RuntimeError(f"{shard}: {len(frames)} frames, but its cache file has {len(arrays['path'])}")
-    return capped_progress(arrays["ego_future"], clear_distance(frames, arrays["path"], arrays["ego_future"]))
+    extras = {}
+    if capped:
+        clear = clear_distance(frames, arrays["path"], arrays["ego_future"])
+        extras["target_capped"] = capped_progress(arrays["ego_future"], clear).astype(np.float32)
+    if track:
+        extras.update(scene_track_velocity(frames, arrays))
+    return extras
+
+
+def scene_track_velocity(frames: list, arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The displacement velocities (F, K, 2) and matches (F, K) of one scene's cached top-k
+    agents, frame to frame from the scene's start, as the model's DisplacementTracker gives
+    them when it plays the scene (poses as the model receives them: float32)."""
+    from bridgead.model.displacement import displacement_velocity
+    from bridgead.model.geometry import relative_pose
+
+    pose = torch.as_tensor(np.stack([f.ego2world for f in frames]), dtype=torch.float32).double()
+    stamp = torch.as_tensor([f.timestamp for f in frames], dtype=torch.float64)
+    xy = torch.as_tensor(arrays["agent_xy"])
+    prev_xy = torch.cat([torch.zeros_like(xy[:1]), xy[:-1]])
+    prev_pose = torch.cat([pose[:1], pose[:-1]])
+    dt = stamp - torch.cat([torch.zeros(1, dtype=torch.float64), stamp[:-1]])
+    first = torch.arange(len(frames)) > 0
+    velocity, matched = displacement_velocity(xy, torch.as_tensor(arrays["agent_velocity"]), prev_xy,
+                                              relative_pose(prev_pose, pose), dt, first)
+    return {"agent_track_velocity": velocity.numpy(), "agent_tracked": matched.numpy()}
 
 
 # --- fitting --------------------------------------------------------------------------------
@@ -221,7 +258,7 @@ def fit(head: torch.nn.Module, arrays: dict[str, np.ndarray], target: str, opts:
         idx = torch.randint(0, n, (opts.batch_size,), generator=generator)
         batch = {k: v[idx] for k, v in data.items()}
         predicted = head(**{k: batch[k].float() if batch[k].is_floating_point() else batch[k]
-                            for k in INPUT_KEYS})
+                            for k in INPUT_KEYS + TRACK_KEYS if k in batch})
         valid = batch["ego_future_valid"].bool()
         if target == "limit":
             loss = limit_loss(predicted, batch["target_capped"], batch["target_expert"], valid)
@@ -257,7 +294,8 @@ def train_speed_head(opts: SpeedHeadOptions, progress: bool = True) -> dict:
     arrays, collect_s = collect(opts, progress)
     torch.manual_seed(opts.seed)
     both = opts.target == "both"
-    model = BridgeAD(frozen.config.replace(plan_speed_head=True, plan_speed_capped_head=both))
+    model = BridgeAD(frozen.config.replace(plan_speed_head=True, plan_speed_capped_head=both,
+                                           plan_head_track_velocity=opts.track_velocity))
     # Everything but the heads comes from the input; heads it may already have are not
     # reused, so every fit starts from the same fresh head.
     frozen_state = {k: v for k, v in frozen.state_dict().items() if not k.startswith(HEAD_PREFIXES)}
@@ -278,7 +316,8 @@ def train_speed_head(opts: SpeedHeadOptions, progress: bool = True) -> dict:
     summary = {"checkpoint": str(opts.checkpoint), "checkpoint_sha256": file_sha256(opts.checkpoint),
                "data": [str(d) for d in opts.data], "frames": int(len(arrays["speed"])), "steps": opts.steps,
                "batch_size": opts.batch_size, "lr": opts.lr, "weight_decay": opts.weight_decay,
-               "seed": opts.seed, "target": opts.target, "loss_window": window,
+               "seed": opts.seed, "target": opts.target, "track_velocity": opts.track_velocity,
+               "loss_window": window,
                "loss_start": fits[0]["loss_start"], "loss_end": fits[0]["loss_end"], "fits": fits,
                "collect_s": collect_s, "fit_s": sum(f["fit_s"] for f in fits)}
     save_checkpoint(opts.out, model, {**meta, "speed_head": summary})
