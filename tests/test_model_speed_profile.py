@@ -274,7 +274,7 @@ def test_with_tracked_velocities_the_limit_head_tells_an_oncoming_car_from_a_lea
              "agent_tracked": torch.ones(1, 2, dtype=torch.bool)}
     oncoming = {**scene, "agent_track_velocity": torch.tensor([[[-8.0, 0.0], [0.0, 0.0]]])}
     leading = {**scene, "agent_track_velocity": torch.tensor([[[9.0, 0.0], [0.0, 0.0]]])}
-    with pytest.raises(ValueError, match="tracked velocities"):
+    with pytest.raises(ValueError, match="displacement velocities"):
         head(path, speed, command, **_agents())
     stop_target, drive_target = torch.zeros(1, T), arc_lengths(path)
     opt = torch.optim.Adam(head.parameters(), lr=1e-2)

@@ -32,8 +32,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              "distance capped where the chosen path is blocked, the plan driving at the "
                              "lesser (default); capped or expert: one head on that target")
     parser.add_argument("--track-velocity", action="store_true",
-                        help="the heads also read each agent's velocity from its tracked displacement "
-                             "between frames (docs/training.md, \"Tracked velocities\")")
+                        help="the heads also read each agent's velocity from its displacement since the "
+                             "last frame (docs/training.md, \"Displacement velocities\")")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--workers", type=int, default=2, help="processes playing scenes through the model")
     parser.add_argument("--threads", type=int, default=None, help="torch CPU threads per process")

@@ -73,8 +73,8 @@ class BridgeADConfig:
     # (bridgead.model.speed_profile.ClearanceLimitHead, bridgead.training.speed_targets); the
     # plan drives at the lesser of the two. Needs plan_speed_head. This testbed's addition.
     plan_speed_capped_head: bool = False
-    # Both heads also read each agent's velocity from its tracked displacement between frames
-    # (bridgead.model.instance_bank.InstanceBank.track_velocity). This testbed's addition.
+    # Both heads also read each agent's velocity from its displacement since the last frame
+    # (bridgead.model.displacement). Needs plan_speed_head. This testbed's addition.
     plan_head_track_velocity: bool = False
     # --- image encoder ---
     backbone_block: str = "bottleneck"       # "basic" (ResNet-18/34 style) or "bottleneck" (ResNet-50 style)

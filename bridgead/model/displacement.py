@@ -23,6 +23,7 @@ import torch
 from torch import nn
 
 from bridgead.model.geometry import relative_pose
+from bridgead.model.streams import StreamState
 
 GATE_M = 8.0      # farthest match (m): a 16 m/s vehicle over 0.5 s; pedestrians move far less
 
@@ -52,19 +53,13 @@ def displacement_velocity(xy: torch.Tensor, velocity: torch.Tensor, prev_xy: tor
     return torch.where(matched[..., None], displaced, velocity.to(torch.float64)).to(xy.dtype), matched
 
 
-class DisplacementTracker(nn.Module):
-    """Per stream, the last frame's top-k agent positions and pose, for displacement_velocity."""
+class DisplacementTracker(StreamState, nn.Module):
+    """Per stream, the last frame's top-k agent positions and pose, for displacement_velocity
+    (reset(mask) from StreamState)."""
 
     def __init__(self) -> None:
         super().__init__()
         self.state: dict[str, torch.Tensor] | None = None
-
-    def reset(self, mask: torch.Tensor | None = None) -> None:
-        """Forget all streams, or those where mask (B,) is True."""
-        if self.state is None or mask is None:
-            self.state = None
-            return
-        self.state["valid"] = self.state["valid"] & ~mask.to(self.state["valid"].device)
 
     def forward(self, xy: torch.Tensor, velocity: torch.Tensor, ego2world: torch.Tensor,
                 timestamp: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

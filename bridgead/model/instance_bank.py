@@ -17,6 +17,7 @@ from torch import nn
 
 from bridgead.model import geometry as geo
 from bridgead.model.config import BridgeADConfig
+from bridgead.model.streams import StreamState
 
 
 def initial_anchors(config: BridgeADConfig) -> torch.Tensor:
@@ -38,7 +39,7 @@ def initial_anchors(config: BridgeADConfig) -> torch.Tensor:
     return anchor
 
 
-class InstanceBank(nn.Module):
+class InstanceBank(StreamState, nn.Module):
     def __init__(self, config: BridgeADConfig) -> None:
         super().__init__()
         self.num_queries = config.num_queries
@@ -49,14 +50,7 @@ class InstanceBank(nn.Module):
         self.instance_feature = nn.Parameter(torch.zeros(config.num_queries, config.embed_dims))
         self.state: dict[str, torch.Tensor] | None = None
 
-    # --- per-stream state --------------------------------------------------------
-    def reset(self, mask: torch.Tensor | None = None) -> None:
-        """Forget all streams, or those where mask (B,) is True."""
-        if self.state is None or mask is None:
-            self.state = None
-            return
-        self.state["valid"] = self.state["valid"] & ~mask.to(self.state["valid"].device)
-
+    # --- per-stream state (reset: StreamState) --------------------------------------
     def _ensure_state(self, batch: int, device: torch.device) -> dict[str, torch.Tensor]:
         if self.state is not None and self.state["valid"].shape[0] != batch:
             if bool(self.state["valid"].any()):

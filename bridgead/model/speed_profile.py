@@ -134,8 +134,9 @@ def progress_loss(progress: torch.Tensor, target: torch.Tensor, valid: torch.Ten
 class _PathAgentHead(nn.Module):
     """What both heads share: the features of the agents in the chosen path's frame and of
     the ego, and a shared MLP applied to each agent conditioned on the ego's.
-    track_velocity: each agent also gets its velocity from its tracked displacement and
-    whether it has one (InstanceBank.track_velocity; BridgeADConfig.plan_head_track_velocity)."""
+    track_velocity: each agent also gets its velocity from its displacement since the last
+    frame and whether it has one (bridgead.model.displacement;
+    BridgeADConfig.plan_head_track_velocity)."""
 
     def __init__(self, t_plan: int, num_classes: int, num_commands: int,
                  track_velocity: bool = False) -> None:
@@ -154,7 +155,7 @@ class _PathAgentHead(nn.Module):
                   ) -> tuple[torch.Tensor, torch.Tensor]:
         """net applied to each agent's features (its path coordinates now and along its
         predicted motion, confidence, class, velocity, size, and with track_velocity its
-        tracked velocity (B, N, 2) and whether tracked (B, N)) beside the ego's (speed,
+        displacement velocity (B, N, 2) and whether it has one (B, N)) beside the ego's (speed,
         command, the path's own distances), all scaled to O(1) -> (B, N, out), and the ego
         features (B, E)."""
         path, speed = path.detach(), speed.detach()
@@ -168,7 +169,7 @@ class _PathAgentHead(nn.Module):
                             agent_velocity.detach() / V_SCALE_MPS, agent_size.detach() / 5.0], dim=-1)
         if self.track_velocity:
             if agent_track_velocity is None or agent_tracked is None:
-                raise ValueError("this head reads tracked velocities: give agent_track_velocity and "
+                raise ValueError("this head reads displacement velocities: give agent_track_velocity and "
                                  "agent_tracked")
             agents = torch.cat([agents, agent_track_velocity.detach() / V_SCALE_MPS,
                                 agent_tracked.detach()[..., None].to(path)], dim=-1)

@@ -58,7 +58,7 @@ class SpeedHeadOptions:
     workers: int = 2
     threads: int | None = None
     target: str = "both"
-    track_velocity: bool = False       # the heads also read tracked velocities (InstanceBank.track_velocity)
+    track_velocity: bool = False       # the heads also read displacement velocities (model/displacement.py)
 
     def validate(self) -> SpeedHeadOptions:
         problems = []
