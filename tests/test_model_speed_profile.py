@@ -2,21 +2,26 @@
 
 import pytest
 import torch
+import torch.nn.functional as F
 from model_rig import model_inputs, one_torch_thread  # noqa: F401
 
 from bridgead.model.bridgead import BridgeAD
 from bridgead.model.config import get_config
 from bridgead.model.speed_profile import (
     LIMIT_START,
+    STOP_GAP_M,
+    BlockingGateHead,
     ClearanceLimitHead,
     SpeedProfileHead,
     arc_lengths,
     drive_along,
+    gate_labels,
     head_inputs,
     limit_loss,
     path_coordinates,
     progress_loss,
     retime,
+    standing_stop_distance,
 )
 
 T = 6
@@ -305,3 +310,47 @@ def test_model_with_tracked_velocities_gives_them_to_both_heads():
             assert torch.allclose(out["plan_progress"], arc_lengths(out["plan_path"]), atol=1e-3)
     with pytest.raises(ValueError, match="needs plan_speed_head"):
         get_config("cpu").replace(plan_head_track_velocity=True)
+
+
+def test_gate_head_learns_which_agent_blocks_and_stops_short_of_it():
+    torch.manual_seed(0)
+    head = BlockingGateHead(T, 6, 3, 16)
+    path, speed, command = _straight(10.0), torch.tensor([10.0]), torch.tensor([2])
+    stop = standing_stop_distance(path, _agents()["agent_xy"], _agents()["agent_size"])
+    # the car 15 m ahead, 4.5 m long: its near end at 12.75 m; the ego's front 3.65 m ahead of the axle
+    assert float(stop[0, 0]) == pytest.approx(15.0 - 2.25 - 3.65 - STOP_GAP_M, abs=1e-4)
+    labels = torch.tensor([[1.0, 0.0]])                   # the car in the lane blocks, the far one does not
+    opt = torch.optim.Adam(head.parameters(), lr=1e-2)
+    for _ in range(100):
+        loss = F.binary_cross_entropy_with_logits(head.logits(path, speed, command, **_agents()), labels)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    with torch.no_grad():
+        limit = head(path, speed=speed, command=command, **_agents())
+        far_only = torch.tensor([[False, True]])
+        alone = head(path, speed=speed, command=command, agent_valid=far_only, **_agents())
+    assert limit.shape == (1, T) and torch.allclose(limit, stop[:, :1].expand(1, T))
+    assert torch.isinf(alone).all()                       # only the far agent: nothing blocks
+
+
+def test_gate_labels_mark_the_agent_that_explains_a_binding_cap_and_the_false_blockers():
+    expert = torch.tensor([[5.0, 10.0, 15.0, 20.0, 25.0, 30.0]]).repeat(2, 1)
+    capped = expert.clone()
+    capped[0] = torch.tensor([5.0, 8.0, 8.0, 8.0, 8.0, 8.0])      # frame 0: held at 8 m by a car
+    valid = torch.ones(2, T, dtype=torch.bool)
+    stop = torch.tensor([[8.5, 40.0, 2.0], [8.5, 40.0, 29.0]])   # the car, one far, one near or at the end
+    labels, weights = gate_labels(stop, capped, expert, valid)
+    assert labels.tolist() == [[1.0, 0.0, 0.0], [0.0, 0.0, 0.0]]
+    # frame 0: the car explains the cap, the far agent is beyond it (no weight), the near one
+    # (2 m) would stop the ego short of the cap (a false blocker); frame 1 (nothing binds): the
+    # agent that would stop the ego at 8.5 m is a false blocker, the others let it get where
+    # the expert got
+    assert weights.tolist() == [[1.0, 0.0, 1.0], [1.0, 0.0, 0.0]]
+
+
+def test_the_gate_head_replaces_the_limit_head_and_needs_it_configured():
+    cfg = get_config("cpu").replace(plan_speed_head=True, plan_speed_capped_head=True, plan_limit_gate=True)
+    assert isinstance(BridgeAD(cfg).speed_profile_capped, BlockingGateHead)
+    with pytest.raises(ValueError, match="plan_limit_gate needs plan_speed_capped_head"):
+        get_config("cpu").replace(plan_speed_head=True, plan_limit_gate=True)

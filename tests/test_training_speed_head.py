@@ -223,3 +223,26 @@ def test_with_track_velocity_both_heads_read_the_tracked_velocities(pipeline, tm
     for i, kwargs in enumerate(seen):
         for key in TRACK_KEYS:
             assert np.allclose(kwargs[key][0].numpy(), arrays[key][i], atol=1e-5), (i, key)
+
+
+def test_target_gate_fits_the_gate_head_in_the_limit_head_s_place(pipeline, tmp_path):
+    opts = _options(pipeline, tmp_path, target="gate")
+    summary = train_speed_head(opts, progress=False)
+    assert [(f["head"], f["target"]) for f in summary["fits"]] == [("speed_profile", "expert"),
+                                                                    ("speed_profile_capped", "gate")]
+    assert all(np.isfinite([f["loss_start"], f["loss_end"]]).all() for f in summary["fits"])
+    model, _ = load_checkpoint(opts.out)
+    from bridgead.model.speed_profile import BlockingGateHead
+
+    assert model.config.plan_limit_gate and isinstance(model.speed_profile_capped, BlockingGateHead)
+    from bridgead.data.batching import frames_to_batch
+    from bridgead.data.stream import SceneDataset
+
+    cfg = model.config
+    frame = SceneDataset(pipeline[0]).scene(0)[0]
+    model.reset_memory()
+    with torch.no_grad():
+        out = model(**frames_to_batch([frame], (cfg.image_width, cfg.image_height), cfg.ego_status_dim,
+                                      "cpu")[0])
+    assert torch.isfinite(out["plan"]).all()
+    assert bool((out["plan_progress"] <= out["plan_progress_expert"] + 1e-5).all())

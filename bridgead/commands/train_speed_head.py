@@ -27,10 +27,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--weight-decay", type=float, default=0.3,
                         help="AdamW weight decay; it pulls the head towards the mode's own timing "
                              "(docs/training.md)")
-    parser.add_argument("--target", choices=("both", "capped", "expert"), default="both",
+    parser.add_argument("--target", choices=("both", "gate", "capped", "expert"), default="both",
                         help="both: the speed head on the expert's distance and the limit head on the "
                              "distance capped where the chosen path is blocked, the plan driving at the "
-                             "lesser (default); capped or expert: one head on that target")
+                             "lesser (default); gate: the gate head (which detected agent blocks the "
+                             "path) in the limit head's place; capped or expert: one head on that target")
     parser.add_argument("--track-velocity", action="store_true",
                         help="the heads also read each agent's velocity from its displacement since the "
                              "last frame (docs/training.md, \"Displacement velocities\")")

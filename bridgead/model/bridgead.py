@@ -27,7 +27,13 @@ from bridgead.model.losses import BridgeADLoss
 from bridgead.model.mapping import MapDecoder
 from bridgead.model.memory import MemoryQueue
 from bridgead.model.motion_planning import AgentInteraction, Mot2DetFusion, MotionModule, PlanningModule
-from bridgead.model.speed_profile import ClearanceLimitHead, SpeedProfileHead, drive_along, head_inputs
+from bridgead.model.speed_profile import (
+    BlockingGateHead,
+    ClearanceLimitHead,
+    SpeedProfileHead,
+    drive_along,
+    head_inputs,
+)
 
 # Rough scales of speed (m/s), yaw rate (rad/s), accelerations (m/s^2) so the ego MLP sees O(1) inputs.
 EGO_STATUS_SCALE = (10.0, 0.5, 3.0, 3.0)
@@ -93,7 +99,8 @@ class BridgeAD(nn.Module):
         head_args = (config.t_plan, config.num_classes, config.num_commands, config.embed_dims,
                      config.plan_head_track_velocity)
         self.speed_profile = SpeedProfileHead(*head_args) if config.plan_speed_head else None
-        self.speed_profile_capped = ClearanceLimitHead(*head_args) if config.plan_speed_capped_head else None
+        second = BlockingGateHead if config.plan_limit_gate else ClearanceLimitHead
+        self.speed_profile_capped = second(*head_args) if config.plan_speed_capped_head else None
         self.displacement = DisplacementTracker() if config.plan_head_track_velocity else None
         cached = min(config.t_mot, config.t_m2m + config.memory_frames)
         self.memory = MemoryQueue(config.memory_frames, cached, config.t_plan)

@@ -76,6 +76,10 @@ class BridgeADConfig:
     # Both heads also read each agent's velocity from its displacement since the last frame
     # (bridgead.model.displacement). Needs plan_speed_head. This testbed's addition.
     plan_head_track_velocity: bool = False
+    # The second head is the gate head (which detected agent blocks the path; the ego stops
+    # short of it) instead of the limit head (bridgead.model.speed_profile.BlockingGateHead).
+    # Needs plan_speed_capped_head. This testbed's addition.
+    plan_limit_gate: bool = False
     # --- image encoder ---
     backbone_block: str = "bottleneck"       # "basic" (ResNet-18/34 style) or "bottleneck" (ResNet-50 style)
     backbone_layers: tuple[int, ...] = (3, 4, 6, 3)
@@ -146,6 +150,8 @@ class BridgeADConfig:
             problems.append("plan_cruise_prior needs the speed in ego_status (ego_status_dim >= 1)")
         if self.plan_speed_capped_head and not self.plan_speed_head:
             problems.append("plan_speed_capped_head needs plan_speed_head (it is the second of two heads)")
+        if self.plan_limit_gate and not self.plan_speed_capped_head:
+            problems.append("plan_limit_gate needs plan_speed_capped_head (it replaces the limit head)")
         if self.plan_head_track_velocity and not self.plan_speed_head:
             problems.append("plan_head_track_velocity needs plan_speed_head (it is a feature of the heads)")
         if self.backbone_block not in ("basic", "bottleneck"):
@@ -246,7 +252,8 @@ ABLATIONS: dict[str, dict[str, object]] = {
 VARIANT_FIELDS = frozenset({field for change in ABLATIONS.values() for field in change}
                            | {"plan_cruise_prior", "agent_topk", "plan_score_loss", "plan_score_temperature",
                               "plan_clearance_score", "plan_clearance_brake",
-                              "plan_speed_head", "plan_speed_capped_head", "plan_head_track_velocity"})
+                              "plan_speed_head", "plan_speed_capped_head", "plan_head_track_velocity",
+                              "plan_limit_gate"})
 
 
 def get_config(name: str, **overrides: object) -> BridgeADConfig:

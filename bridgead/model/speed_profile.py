@@ -284,3 +284,74 @@ def drive_along(path: torch.Tensor, progress: torch.Tensor) -> torch.Tensor:
     slowdown; measured on campaigns/ncap.yaml, capping the head's distance at the mode's
     left progress on the control runs at 0.87, letting it drive on gave 0.96."""
     return retime(_polyline(path)[:, 1:], progress)
+
+
+STOP_GAP_M = 1.0         # the gate head stops the ego's front this far short of a blocking agent
+GATE_THRESHOLD = 0.5     # an agent blocks when the gate head's probability reaches this
+
+
+class BlockingGateHead(_PathAgentHead):
+    """The gate head, in the limit head's place (`plan_limit_gate`): for each detected agent
+    the probability that it blocks the chosen path (a shared MLP per agent, the same
+    features), and where it does (probability >= GATE_THRESHOLD) the limit is the distance
+    along the path at which the ego's front stops STOP_GAP_M short of the agent's near end,
+    taken as standing (its current position; the least over blocking agents, +inf with
+    none). Why: the limit head must learn the stopping distance itself through the minimum
+    over agents, and measured offline it fell 10 m short of its target where that binds
+    while braking without cause in a quarter of the other frames; a classifier of which
+    detection blocks, with the stop geometry given, was at 6.3 m and 3 % on the same
+    held-out frames (docs/training.md, "The gate head"). Trained with gate_labels and a
+    binary cross-entropy (bridgead.training.speed_head)."""
+
+    def __init__(self, t_plan: int, num_classes: int, num_commands: int, hidden: int,
+                 track_velocity: bool = False) -> None:
+        super().__init__(t_plan, num_classes, num_commands, track_velocity)
+        self.agent = mlp(self.agent_dims + self.ego_dims, hidden, 1)
+
+    def logits(self, path: torch.Tensor, speed: torch.Tensor, command: torch.Tensor,
+               agent_xy: torch.Tensor, agent_future: torch.Tensor, agent_velocity: torch.Tensor,
+               agent_size: torch.Tensor, confidence: torch.Tensor, classes: torch.Tensor,
+               agent_valid: torch.Tensor | None = None, agent_track_velocity: torch.Tensor | None = None,
+               agent_tracked: torch.Tensor | None = None) -> torch.Tensor:
+        """The same inputs as SpeedProfileHead -> (B, N) blocking logits."""
+        z, _ = self.per_agent(self.agent, path, speed, command, agent_xy, agent_future, agent_velocity,
+                              agent_size, confidence, classes, agent_track_velocity, agent_tracked)
+        return z[..., 0]
+
+    def forward(self, path: torch.Tensor, agent_xy: torch.Tensor, agent_size: torch.Tensor,
+                agent_valid: torch.Tensor | None = None, **inputs: torch.Tensor) -> torch.Tensor:
+        """The same inputs as SpeedProfileHead -> limit (B, T) m, +inf where no (valid) agent blocks."""
+        blocks = torch.sigmoid(self.logits(path, agent_xy=agent_xy, agent_size=agent_size, **inputs)) \
+            >= GATE_THRESHOLD
+        if agent_valid is not None:
+            blocks = blocks & agent_valid
+        stop = standing_stop_distance(path, agent_xy, agent_size)                           # (B, N)
+        least = torch.where(blocks, stop, torch.full_like(stop, float("inf"))).amin(dim=1) \
+            if agent_xy.shape[1] else torch.full(path.shape[:1], float("inf")).to(path)     # (B,)
+        return least[:, None].expand(-1, self.t_plan).clone()
+
+
+def standing_stop_distance(path: torch.Tensor, agent_xy: torch.Tensor, agent_size: torch.Tensor,
+                           front_m: float = 3.65) -> torch.Tensor:
+    """path (B, T, 2), agent_xy (B, N, 2), agent_size (B, N, 2) -> (B, N) how far (m, >= 0)
+    the ego's rear axle may go along the path before its front (front_m ahead of the
+    axle) comes within STOP_GAP_M of the agent's near end, the agent standing."""
+    s, _ = path_coordinates(agent_xy.detach()[:, :, None], path.detach())
+    return (s[..., 0] - agent_size.detach()[..., 0] / 2.0 - front_m - STOP_GAP_M).clamp(min=0.0)
+
+
+def gate_labels(stop: torch.Tensor, capped: torch.Tensor, expert: torch.Tensor, valid: torch.Tensor
+                ) -> tuple[torch.Tensor, torch.Tensor]:
+    """The gate head's targets: stop (B, N) standing_stop_distance of each agent, capped and
+    expert (B, T) the targets (speed_targets), valid (B, T) -> (labels, weights), each
+    (B, N). At the last step, where the cap binds (more than 0.5 m short of the expert's
+    distance), an agent whose stop distance is within 3 m of the capped distance blocks
+    (label 1); an agent that would stop the ego more than 2.5 m short of the capped
+    distance (the expert's where nothing binds) and explains nothing does not (label 0);
+    the others (beyond where the ego gets to) carry no weight: stopping for them changes
+    nothing."""
+    ok = valid.all(dim=-1)[:, None]
+    cap, exp = capped[:, -1:], expert[:, -1:]
+    explains = ok & (cap < exp - 0.5) & ((stop - cap).abs() < 3.0)
+    false_blocker = ok & (stop < cap - 2.5) & ~explains
+    return explains.to(stop.dtype), (explains | false_blocker).to(stop.dtype)

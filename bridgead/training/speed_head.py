@@ -28,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+import torch.nn.functional as F
 
 from bridgead.data.format import atomic_write_bytes, file_sha256, read_scene
 
@@ -40,7 +41,7 @@ TARGET_KEYS = ("ego_future", "ego_future_valid")
 TRACK_KEYS = ("agent_track_velocity", "agent_tracked")
 # --target: the speed head on the expert's distance and the cautious limit head on the capped
 # one (the plan drives at the lesser; bridgead.training.speed_targets), or one speed head on either.
-TARGETS = ("both", "capped", "expert")
+TARGETS = ("both", "gate", "capped", "expert")
 HEAD_PREFIXES = ("speed_profile.", "speed_profile_capped.")
 
 
@@ -238,8 +239,9 @@ def fit(head: torch.nn.Module, arrays: dict[str, np.ndarray], target: str, opts:
     """Fit `head` on random minibatches of the cached frames (AdamW, cosine schedule, no
     warm-up: the head is small and starts from scratch); returns the per-step losses.
     target "expert" or "capped": a SpeedProfileHead against arrays[f"target_{target}"];
-    "limit": the ClearanceLimitHead with limit_loss on both targets."""
-    from bridgead.model.speed_profile import limit_loss, progress_loss
+    "limit": the ClearanceLimitHead with limit_loss on both targets; "gate": the
+    BlockingGateHead with a binary cross-entropy on gate_labels."""
+    from bridgead.model.speed_profile import gate_labels, limit_loss, progress_loss, standing_stop_distance
     from bridgead.training.schedule import lr_factor
 
     data = {k: torch.as_tensor(v) for k, v in arrays.items()}
@@ -257,13 +259,18 @@ def fit(head: torch.nn.Module, arrays: dict[str, np.ndarray], target: str, opts:
             group["lr"] = opts.lr * lr_factor(step, opts.steps, 0)
         idx = torch.randint(0, n, (opts.batch_size,), generator=generator)
         batch = {k: v[idx] for k, v in data.items()}
-        predicted = head(**{k: batch[k].float() if batch[k].is_floating_point() else batch[k]
-                            for k in INPUT_KEYS + TRACK_KEYS if k in batch})
+        inputs = {k: batch[k].float() if batch[k].is_floating_point() else batch[k]
+                  for k in INPUT_KEYS + TRACK_KEYS if k in batch}
         valid = batch["ego_future_valid"].bool()
-        if target == "limit":
-            loss = limit_loss(predicted, batch["target_capped"], batch["target_expert"], valid)
+        if target == "gate":
+            stop = standing_stop_distance(inputs["path"], inputs["agent_xy"], inputs["agent_size"])
+            labels, weights = gate_labels(stop, batch["target_capped"], batch["target_expert"], valid)
+            per_agent = F.binary_cross_entropy_with_logits(head.logits(**inputs), labels, reduction="none")
+            loss = (per_agent * weights).sum() / weights.sum().clamp(min=1.0)
+        elif target == "limit":
+            loss = limit_loss(head(**inputs), batch["target_capped"], batch["target_expert"], valid)
         else:
-            loss = progress_loss(predicted, batch[f"target_{target}"], valid)
+            loss = progress_loss(head(**inputs), batch[f"target_{target}"], valid)
         if not torch.isfinite(loss):
             raise FloatingPointError(f"non-finite speed-head loss at step {step}")
         optimizer.zero_grad()
@@ -293,8 +300,9 @@ def train_speed_head(opts: SpeedHeadOptions, progress: bool = True) -> dict:
     frozen, meta = load_checkpoint(opts.checkpoint, None, "cpu")     # a clear error before any work
     arrays, collect_s = collect(opts, progress)
     torch.manual_seed(opts.seed)
-    both = opts.target == "both"
+    both = opts.target in ("both", "gate")
     model = BridgeAD(frozen.config.replace(plan_speed_head=True, plan_speed_capped_head=both,
+                                           plan_limit_gate=opts.target == "gate",
                                            plan_head_track_velocity=opts.track_velocity))
     # Everything but the heads comes from the input; heads it may already have are not
     # reused, so every fit starts from the same fresh head.
@@ -303,7 +311,8 @@ def train_speed_head(opts: SpeedHeadOptions, progress: bool = True) -> dict:
     if missing.unexpected_keys or any(not k.startswith(HEAD_PREFIXES) for k in missing.missing_keys):
         raise ValueError(f"{opts.checkpoint}: weights do not match the model with a speed head")
     # `both`: the speed head on the expert's distance, then the cautious limit head beside it
-    heads = [("speed_profile", "expert" if both else opts.target)] + ([("speed_profile_capped", "limit")]
+    second = "gate" if opts.target == "gate" else "limit"
+    heads = [("speed_profile", "expert" if both else opts.target)] + ([("speed_profile_capped", second)]
                                                                       if both else [])
     window = max(1, min(100, opts.steps // 4))          # loss means over the first / last steps
     fits = []
