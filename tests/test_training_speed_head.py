@@ -108,7 +108,7 @@ def test_bad_options_are_refused_before_anything_is_written(pipeline, tmp_path, 
         _options(pipeline, tmp_path, out=ckpt).validate()
     with pytest.raises(ValueError, match="steps"):
         _options(pipeline, tmp_path, steps=0).validate()
-    with pytest.raises(ValueError, match="target must be one of both, capped, expert"):
+    with pytest.raises(ValueError, match="target must be one of both, gate, capped, expert"):
         _options(pipeline, tmp_path, target="oracle").validate()
     rc = cli_main(["train-speed-head", "--data", str(data), "--checkpoint", str(tmp_path / "nope.pt"),
                    "--out", str(tmp_path / "o.pt")])
