@@ -212,7 +212,7 @@ class BridgeAD(nn.Module):
                     inputs["agent_xy"], inputs["agent_velocity"], ego2world, timestamp)
             progress = progress_expert = self.speed_profile(**inputs)
             if self.speed_profile_capped is not None:
-                # the limit head's limit from the agents (both are non-decreasing)
+                # the limit (or gate) head's limit from the agents (both are non-decreasing)
                 limit = self.speed_profile_capped(**inputs)
                 progress = torch.minimum(progress_expert, limit)
             plan = drive_along(path.detach(), progress)
@@ -233,7 +233,7 @@ class BridgeAD(nn.Module):
             "plan_path": path,                         # (B, T_plan, 2) the chosen mode, before the speed head
             "plan_progress": progress,                 # (B, T_plan) m, what the plan drives; None: no head
             "plan_progress_expert": progress_expert,   # (B, T_plan) m, the speed head's; None: no head
-            "plan_progress_limit": limit,              # (B, T_plan) m, the limit head's (+inf: none)
+            "plan_progress_limit": limit,              # (B, T_plan) m, the limit/gate head's (+inf: none)
             "command": command,                        # (B,)
             "motion_queries": motion_q,                # (B, N, M, T_mot, C)
             "plan_queries": plan_q,                    # (B, Mp, T_plan, C)

@@ -68,7 +68,7 @@ class BridgeADConfig:
     # trained against the expert's progress in every frame
     # (bridgead.model.speed_profile.SpeedProfileHead): this testbed's addition, not the paper's.
     plan_speed_head: bool = False
-    # A cautious head beside it: per detected agent, a limit on the distance along the chosen
+    # The limit head beside it: per detected agent, a limit on the distance along the chosen
     # path, trained against the expert's progress capped where the path is blocked
     # (bridgead.model.speed_profile.ClearanceLimitHead, bridgead.training.speed_targets); the
     # plan drives at the lesser of the two. Needs plan_speed_head. This testbed's addition.

@@ -297,11 +297,11 @@ class BlockingGateHead(_PathAgentHead):
     along the path at which the ego's front stops STOP_GAP_M short of the agent's near end,
     taken as standing (its current position; the least over blocking agents, +inf with
     none). Why: the limit head must learn the stopping distance itself through the minimum
-    over agents, and measured offline it fell 10 m short of its target where that binds
-    while braking without cause in a quarter of the other frames; a classifier of which
-    detection blocks, with the stop geometry given, was at 6.3 m and 3 % on the same
-    held-out frames (docs/training.md, "The gate head"). Trained with gate_labels and a
-    binary cross-entropy (bridgead.training.speed_head)."""
+    over agents, and measured offline (held-out dagger5 frames, at 3 s) it sat 10 m above
+    its target where that binds while braking without cause in a quarter of the other
+    frames; this classifier of which detection blocks, with the stop geometry given, sat
+    6.4 m off and braked without cause in 2.6 % (docs/training.md, "The gate head").
+    Trained with gate_labels and a binary cross-entropy (bridgead.training.speed_head)."""
 
     def __init__(self, t_plan: int, num_classes: int, num_commands: int, hidden: int,
                  track_velocity: bool = False) -> None:

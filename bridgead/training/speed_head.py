@@ -39,8 +39,9 @@ TARGET_KEYS = ("ego_future", "ego_future_valid")
 # Inputs derived from the cached ones and the shards' poses when the heads read displacement
 # velocities (bridgead.model.displacement), as the model derives them at run time.
 TRACK_KEYS = ("agent_track_velocity", "agent_tracked")
-# --target: the speed head on the expert's distance and the cautious limit head on the capped
-# one (the plan drives at the lesser; bridgead.training.speed_targets), or one speed head on either.
+# --target: the speed head on the expert's distance and the limit head (both) or the gate head
+# (gate) on the capped one (the plan drives at the lesser; bridgead.training.speed_targets), or
+# one speed head on either.
 TARGETS = ("both", "gate", "capped", "expert")
 HEAD_PREFIXES = ("speed_profile.", "speed_profile_capped.")
 
@@ -289,8 +290,8 @@ def fit(head: torch.nn.Module, arrays: dict[str, np.ndarray], target: str, opts:
 
 def train_speed_head(opts: SpeedHeadOptions, progress: bool = True) -> dict:
     """Collect (or reuse) the cached inputs, fit new heads (TARGETS: `both` fits the speed
-    head on the expert's distance, then the cautious limit head on the capped one beside
-    it), and write the frozen model with them to opts.out; returns a summary."""
+    head on the expert's distance, then the limit head on the capped one beside it; `gate`
+    the gate head in its place), and write the frozen model with them to opts.out; returns a summary."""
     from bridgead.model.bridgead import BridgeAD
     from bridgead.model.checkpoint import load_checkpoint, save_checkpoint
 
@@ -310,7 +311,7 @@ def train_speed_head(opts: SpeedHeadOptions, progress: bool = True) -> dict:
     missing = model.load_state_dict(frozen_state, strict=False)
     if missing.unexpected_keys or any(not k.startswith(HEAD_PREFIXES) for k in missing.missing_keys):
         raise ValueError(f"{opts.checkpoint}: weights do not match the model with a speed head")
-    # `both`: the speed head on the expert's distance, then the cautious limit head beside it
+    # `both` / `gate`: the speed head on the expert's distance, then the limit or gate head beside it
     second = "gate" if opts.target == "gate" else "limit"
     heads = [("speed_profile", "expert" if both else opts.target)] + ([("speed_profile_capped", second)]
                                                                       if both else [])
