@@ -14,6 +14,7 @@ from bridgead.model.checkpoint import load_checkpoint, read_checkpoint
 from bridgead.training.speed_head import (
     HEAD_PREFIXES,
     INPUT_KEYS,
+    MAP_KEYS,
     TRACK_KEYS,
     SpeedHeadOptions,
     collect,
@@ -32,6 +33,19 @@ def _options(pipeline, tmp_path: Path, **changes) -> SpeedHeadOptions:
                 steps=30, batch_size=8, lr=3e-3, workers=1, threads=1)
     base.update(changes)
     return SpeedHeadOptions(**base)
+
+
+def _first_frame_through(model, pipeline) -> dict:
+    """The model's outputs for the first frame of the first scene, from a reset memory."""
+    from bridgead.data.batching import frames_to_batch
+    from bridgead.data.stream import SceneDataset
+
+    cfg = model.config
+    frame = SceneDataset(pipeline[0]).scene(0)[0]
+    model.reset_memory()
+    with torch.no_grad():
+        return model(**frames_to_batch([frame], (cfg.image_width, cfg.image_height), cfg.ego_status_dim,
+                                       "cpu")[0])
 
 
 def test_the_head_is_fitted_on_the_frozen_model_and_the_rest_is_unchanged(pipeline, tmp_path):
@@ -75,17 +89,10 @@ def test_cached_inputs_are_what_the_model_gives_its_own_head(pipeline, tmp_path)
     opts = _options(pipeline, tmp_path)
     train_speed_head(opts, progress=False)
     model, _ = load_checkpoint(opts.out)
-    from bridgead.data.batching import frames_to_batch
-    from bridgead.data.stream import SceneDataset
-
     seen = {}
     model.speed_profile.register_forward_hook(lambda _m, _a, kwargs, _o: seen.update(kwargs),
                                               with_kwargs=True)
-    cfg = model.config
-    frame = SceneDataset(pipeline[0]).scene(0)[0]
-    model.reset_memory()
-    with torch.no_grad():
-        model(**frames_to_batch([frame], (cfg.image_width, cfg.image_height), cfg.ego_status_dim, "cpu")[0])
+    _first_frame_through(model, pipeline)
     for key in INPUT_KEYS:
         assert np.allclose(seen[key][0].numpy(), arrays[key][0], atol=1e-5), key
 
@@ -235,14 +242,36 @@ def test_target_gate_fits_the_gate_head_in_the_limit_head_s_place(pipeline, tmp_
     from bridgead.model.speed_profile import BlockingGateHead
 
     assert model.config.plan_limit_gate and isinstance(model.speed_profile_capped, BlockingGateHead)
-    from bridgead.data.batching import frames_to_batch
-    from bridgead.data.stream import SceneDataset
-
-    cfg = model.config
-    frame = SceneDataset(pipeline[0]).scene(0)[0]
-    model.reset_memory()
-    with torch.no_grad():
-        out = model(**frames_to_batch([frame], (cfg.image_width, cfg.image_height), cfg.ego_status_dim,
-                                      "cpu")[0])
+    out = _first_frame_through(model, pipeline)
     assert torch.isfinite(out["plan"]).all()
     assert bool((out["plan_progress"] <= out["plan_progress_expert"] + 1e-5).all())
+
+
+def test_target_swerve_fits_only_the_swerve_head_beside_the_checkpoint_s_heads(pipeline, tmp_path):
+    first = _options(pipeline, tmp_path, target="gate", track_velocity=True)
+    train_speed_head(first, progress=False)
+    opts = _options(pipeline, tmp_path, checkpoint=first.out, out=tmp_path / "swerve.pt", target="swerve")
+    summary = train_speed_head(opts, progress=False)
+    assert [(f["head"], f["target"]) for f in summary["fits"]] == [("swerve", "swerve")]
+    assert summary["track_velocity"]                       # what the checkpoint's heads read
+    assert summary["loss_end"] < summary["loss_start"]
+    model, _ = load_checkpoint(opts.out)
+    base, _ = load_checkpoint(first.out)
+    assert model.config.plan_swerve_head and model.config.plan_limit_gate and model.swerve.track_velocity
+    base_state = base.state_dict()
+    for key, value in model.state_dict().items():          # the gate and speed heads are kept
+        if not key.startswith("swerve."):
+            assert torch.equal(value, base_state[key]), key
+    # The cached map inputs are what the model gives its swerve head.
+    arrays, _ = collect(opts, progress=False)
+    seen = {}
+    model.swerve.register_forward_hook(lambda _m, _a, kwargs, _o: seen.update(kwargs), with_kwargs=True)
+    out = _first_frame_through(model, pipeline)
+    for key in MAP_KEYS:
+        assert np.allclose(seen[key][0].numpy(), arrays[key][0], atol=1e-5), key
+    assert torch.isfinite(out["plan"]).all() and out["plan_lateral_offset"].shape == (1,)
+    # A checkpoint without speed heads is refused before any work.
+    with pytest.raises(ValueError, match="has none"):
+        train_speed_head(_options(pipeline, tmp_path, target="swerve", out=tmp_path / "no.pt"),
+                         progress=False)
+    assert not (tmp_path / "no.pt").exists()

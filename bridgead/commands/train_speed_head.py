@@ -27,14 +27,17 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--weight-decay", type=float, default=0.3,
                         help="AdamW weight decay; it pulls the head towards the mode's own timing "
                              "(docs/training.md)")
-    parser.add_argument("--target", choices=("both", "gate", "capped", "expert"), default="both",
+    parser.add_argument("--target", choices=("both", "gate", "capped", "expert", "swerve"), default="both",
                         help="both: the speed head on the expert's distance and the limit head on the "
                              "distance capped where the chosen path is blocked, the plan driving at the "
                              "lesser (default); gate: the gate head (which detected agent blocks the "
-                             "path) in the limit head's place; capped or expert: one head on that target")
+                             "path) in the limit head's place; capped or expert: one head on that target; "
+                             "swerve: only the swerve head (which sideways shift of the path to drive), "
+                             "beside the checkpoint's heads, which are kept")
     parser.add_argument("--track-velocity", action="store_true",
                         help="the heads also read each agent's velocity from its displacement since the "
-                             "last frame (docs/training.md, \"Displacement velocities\")")
+                             "last frame (docs/training.md, \"Displacement velocities\"); with --target "
+                             "swerve the checkpoint's heads decide")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--workers", type=int, default=2, help="processes playing scenes through the model")
     parser.add_argument("--threads", type=int, default=None, help="torch CPU threads per process")

@@ -34,6 +34,7 @@ from bridgead.model.speed_profile import (
     drive_along,
     head_inputs,
 )
+from bridgead.model.swerve import SwerveHead, map_inputs
 
 # Rough scales of speed (m/s), yaw rate (rad/s), accelerations (m/s^2) so the ego MLP sees O(1) inputs.
 EGO_STATUS_SCALE = (10.0, 0.5, 3.0, 3.0)
@@ -102,6 +103,7 @@ class BridgeAD(nn.Module):
         second = BlockingGateHead if config.plan_limit_gate else ClearanceLimitHead
         self.speed_profile_capped = second(*head_args) if config.plan_speed_capped_head else None
         self.displacement = DisplacementTracker() if config.plan_head_track_velocity else None
+        self.swerve = SwerveHead(*head_args) if config.plan_swerve_head else None
         cached = min(config.t_mot, config.t_m2m + config.memory_frames)
         self.memory = MemoryQueue(config.memory_frames, cached, config.t_plan)
         self.criterion = BridgeADLoss(config)
@@ -200,7 +202,7 @@ class BridgeAD(nn.Module):
         mode_index = group.gather(1, best[:, None]).squeeze(1)                           # (B,)
         plan = plan_modes[torch.arange(b, device=dev), mode_index]                       # (B, T_plan, 2)
         boxes = geo.decode_boxes(anchor)                                                 # (B, N, 9)
-        path, progress, progress_expert, limit = plan, None, None, None
+        path, progress, progress_expert, limit, lateral = plan, None, None, None, None
         if self.speed_profile is not None:
             # this testbed's learned speed profile along the chosen path (bridgead.model.speed_profile)
             inputs = head_inputs(path, ego_status.to(dev).float()[:, 0], command, boxes,
@@ -210,12 +212,15 @@ class BridgeAD(nn.Module):
                 # the agents' velocities from their displacement since the last frame (displacement.py)
                 inputs["agent_track_velocity"], inputs["agent_tracked"] = self.displacement(
                     inputs["agent_xy"], inputs["agent_velocity"], ego2world, timestamp)
+            if self.swerve is not None:
+                # the swerve head's sideways shift of the path, which the heads then time (swerve.py)
+                inputs["path"], lateral = self.swerve(**inputs, **map_inputs(map_outputs))
             progress = progress_expert = self.speed_profile(**inputs)
             if self.speed_profile_capped is not None:
                 # the limit (or gate) head's limit from the agents (both are non-decreasing)
                 limit = self.speed_profile_capped(**inputs)
                 progress = torch.minimum(progress_expert, limit)
-            plan = drive_along(path.detach(), progress)
+            plan = drive_along(inputs["path"], progress)
         return {
             "det": det_outputs,                        # per layer: anchor (B, N, 11), cls (B, N, classes)
             "boxes": boxes,                            # (B, N, 9) x y z l w h yaw vx vy
@@ -234,6 +239,7 @@ class BridgeAD(nn.Module):
             "plan_progress": progress,                 # (B, T_plan) m, what the plan drives; None: no head
             "plan_progress_expert": progress_expert,   # (B, T_plan) m, the speed head's; None: no head
             "plan_progress_limit": limit,              # (B, T_plan) m, the limit/gate head's (+inf: none)
+            "plan_lateral_offset": lateral,            # (B,) m left, the swerve head's shift; None: no head
             "command": command,                        # (B,)
             "motion_queries": motion_q,                # (B, N, M, T_mot, C)
             "plan_queries": plan_q,                    # (B, Mp, T_plan, C)

@@ -80,6 +80,10 @@ class BridgeADConfig:
     # short of it) instead of the limit head (bridgead.model.speed_profile.BlockingGateHead).
     # Needs plan_speed_capped_head. This testbed's addition.
     plan_limit_gate: bool = False
+    # The swerve head before them: which sideways shift of the chosen path to drive, from the
+    # detected agents and the predicted road boundaries (bridgead.model.swerve.SwerveHead).
+    # Needs plan_speed_head. This testbed's addition.
+    plan_swerve_head: bool = False
     # --- image encoder ---
     backbone_block: str = "bottleneck"       # "basic" (ResNet-18/34 style) or "bottleneck" (ResNet-50 style)
     backbone_layers: tuple[int, ...] = (3, 4, 6, 3)
@@ -154,6 +158,8 @@ class BridgeADConfig:
             problems.append("plan_limit_gate needs plan_speed_capped_head (it replaces the limit head)")
         if self.plan_head_track_velocity and not self.plan_speed_head:
             problems.append("plan_head_track_velocity needs plan_speed_head (it is a feature of the heads)")
+        if self.plan_swerve_head and not self.plan_speed_head:
+            problems.append("plan_swerve_head needs plan_speed_head (the speed head times the shifted path)")
         if self.backbone_block not in ("basic", "bottleneck"):
             problems.append(f"backbone_block {self.backbone_block!r} is not 'basic' or 'bottleneck'")
         if len(self.backbone_layers) != 4 or len(self.backbone_widths) != 4:
@@ -253,7 +259,7 @@ VARIANT_FIELDS = frozenset({field for change in ABLATIONS.values() for field in 
                            | {"plan_cruise_prior", "agent_topk", "plan_score_loss", "plan_score_temperature",
                               "plan_clearance_score", "plan_clearance_brake",
                               "plan_speed_head", "plan_speed_capped_head", "plan_head_track_velocity",
-                              "plan_limit_gate"})
+                              "plan_limit_gate", "plan_swerve_head"})
 
 
 def get_config(name: str, **overrides: object) -> BridgeADConfig:

@@ -17,6 +17,7 @@ stopped, and a cache file that does not load is recomputed with a warning.
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import math
 import sys
@@ -36,14 +37,18 @@ from bridgead.data.format import atomic_write_bytes, file_sha256, read_scene
 INPUT_KEYS = ("path", "speed", "command", "agent_xy", "agent_future", "agent_velocity", "agent_size",
               "confidence", "classes")
 TARGET_KEYS = ("ego_future", "ego_future_valid")
+# The model's predicted map (bridgead.model.swerve.map_inputs), read by the swerve head.
+MAP_KEYS = ("map_points", "map_boundary")
 # Inputs derived from the cached ones and the shards' poses when the heads read displacement
 # velocities (bridgead.model.displacement), as the model derives them at run time.
 TRACK_KEYS = ("agent_track_velocity", "agent_tracked")
 # --target: the speed head on the expert's distance and the limit head (both) or the gate head
 # (gate) on the capped one (the plan drives at the lesser; bridgead.training.speed_targets), or
-# one speed head on either.
-TARGETS = ("both", "gate", "capped", "expert")
-HEAD_PREFIXES = ("speed_profile.", "speed_profile_capped.")
+# one speed head on either; or (swerve) only the swerve head beside the input's heads, which
+# are kept (bridgead.model.swerve).
+TARGETS = ("both", "gate", "capped", "expert", "swerve")
+HEAD_PREFIXES = ("speed_profile.", "speed_profile_capped.", "swerve.")
+CACHED_KEYS = INPUT_KEYS + TARGET_KEYS + MAP_KEYS
 
 
 @dataclass(frozen=True)
@@ -99,9 +104,10 @@ def scene_arrays(model, frames: list) -> dict[str, np.ndarray]:
     from bridgead.data.batching import frames_to_batch
     from bridgead.model.bridgead import top_k_mask
     from bridgead.model.speed_profile import head_inputs
+    from bridgead.model.swerve import map_inputs
 
     cfg = model.config
-    rows: dict[str, list[np.ndarray]] = {k: [] for k in INPUT_KEYS + TARGET_KEYS}
+    rows: dict[str, list[np.ndarray]] = {k: [] for k in CACHED_KEYS}
     model.reset_memory()
     with torch.no_grad():
         for frame in frames:
@@ -111,7 +117,8 @@ def scene_arrays(model, frames: list) -> dict[str, np.ndarray]:
             found = head_inputs(out["plan_path"], inputs["ego_status"][:, 0].float(), out["command"],
                                 out["boxes"], out["motion_offsets"], out["motion_scores"], out["box_scores"],
                                 out["box_classes"], top_k_mask(out["box_scores"], cfg.agent_topk))
-            for key in INPUT_KEYS:
+            found.update(map_inputs(out["map"]))
+            for key in INPUT_KEYS + MAP_KEYS:
                 rows[key].append(found[key][0].numpy())
             rows["ego_future"].append(np.asarray(frame.ego_future, np.float32))
             rows["ego_future_valid"].append(np.asarray(frame.ego_future_valid, bool))
@@ -131,8 +138,8 @@ def load_cached(path: Path) -> dict[str, np.ndarray] | None:
     """A cache file's arrays, or None (with a warning) when it is unreadable or incomplete."""
     try:
         with np.load(path) as data:
-            missing = [k for k in INPUT_KEYS + TARGET_KEYS if k not in data.files]
-            arrays = {} if missing else {k: data[k] for k in INPUT_KEYS + TARGET_KEYS}
+            missing = [k for k in CACHED_KEYS if k not in data.files]
+            arrays = {} if missing else {k: data[k] for k in CACHED_KEYS}
     except Exception as exc:            # a truncated or foreign file: recompute it
         warnings.warn(f"{path}: unreadable speed-head cache file ({exc}); recomputing it", stacklevel=2)
         return None
@@ -184,12 +191,12 @@ def collect(opts: SpeedHeadOptions, progress: bool = True) -> tuple[dict[str, np
                 raise RuntimeError(f"{targets[i]}: just written, but does not load")
             loaded[i] = arrays
     parts = [loaded[i] for i in range(len(shards))]
-    stacked = {k: np.concatenate([p[k] for p in parts]) for k in INPUT_KEYS + TARGET_KEYS}
+    stacked = {k: np.concatenate([p[k] for p in parts]) for k in CACHED_KEYS}
     from bridgead.model.speed_profile import arc_lengths
 
     expert = arc_lengths(torch.as_tensor(stacked["ego_future"], dtype=torch.float64))
     stacked["target_expert"] = expert.numpy().astype(np.float32)
-    capped, track = opts.target != "expert", opts.track_velocity
+    capped, track = opts.target not in ("expert", "swerve"), opts.track_velocity
     if capped or track:                  # these read the shards again (ground truth, poses)
         extras = [_scene_extras(path, parts[i], capped, track) for i, (path, _) in enumerate(shards)]
         for key in extras[0]:
@@ -241,8 +248,10 @@ def fit(head: torch.nn.Module, arrays: dict[str, np.ndarray], target: str, opts:
     warm-up: the head is small and starts from scratch); returns the per-step losses.
     target "expert" or "capped": a SpeedProfileHead against arrays[f"target_{target}"];
     "limit": the ClearanceLimitHead with limit_loss on both targets; "gate": the
-    BlockingGateHead with a binary cross-entropy on gate_labels."""
+    BlockingGateHead with a binary cross-entropy on gate_labels; "swerve": the SwerveHead
+    with a cross-entropy on swerve_labels."""
     from bridgead.model.speed_profile import gate_labels, limit_loss, progress_loss, standing_stop_distance
+    from bridgead.model.swerve import swerve_labels
     from bridgead.training.schedule import lr_factor
 
     data = {k: torch.as_tensor(v) for k, v in arrays.items()}
@@ -268,6 +277,12 @@ def fit(head: torch.nn.Module, arrays: dict[str, np.ndarray], target: str, opts:
             labels, weights = gate_labels(stop, batch["target_capped"], batch["target_expert"], valid)
             per_agent = F.binary_cross_entropy_with_logits(head.logits(**inputs), labels, reduction="none")
             loss = (per_agent * weights).sum() / weights.sum().clamp(min=1.0)
+        elif target == "swerve":
+            labels, weights = swerve_labels(head.candidates(inputs["path"], inputs["speed"]),
+                                            batch["ego_future"].float(), valid)
+            logits = head.logits(**inputs, **{k: batch[k].float() for k in MAP_KEYS})
+            per_frame = F.cross_entropy(logits, labels, reduction="none")
+            loss = (per_frame * weights).sum() / weights.sum().clamp(min=1.0)
         elif target == "limit":
             loss = limit_loss(head(**inputs), batch["target_capped"], batch["target_expert"], valid)
         else:
@@ -291,7 +306,8 @@ def fit(head: torch.nn.Module, arrays: dict[str, np.ndarray], target: str, opts:
 def train_speed_head(opts: SpeedHeadOptions, progress: bool = True) -> dict:
     """Collect (or reuse) the cached inputs, fit new heads (TARGETS: `both` fits the speed
     head on the expert's distance, then the limit head on the capped one beside it; `gate`
-    the gate head in its place), and write the frozen model with them to opts.out; returns a summary."""
+    the gate head in its place; `swerve` only a swerve head, the input's heads kept), and
+    write the frozen model with them to opts.out; returns a summary."""
     from bridgead.model.bridgead import BridgeAD
     from bridgead.model.checkpoint import load_checkpoint, save_checkpoint
 
@@ -299,22 +315,36 @@ def train_speed_head(opts: SpeedHeadOptions, progress: bool = True) -> dict:
     if opts.threads:
         torch.set_num_threads(opts.threads)
     frozen, meta = load_checkpoint(opts.checkpoint, None, "cpu")     # a clear error before any work
+    swerve = opts.target == "swerve"
+    if swerve:
+        if not frozen.config.plan_speed_head:
+            raise ValueError(f"{opts.checkpoint}: --target swerve fits the swerve head beside the "
+                             "checkpoint's speed heads, and it has none (fit them first)")
+        # the swerve head reads what the checkpoint's heads read
+        opts = dataclasses.replace(opts, track_velocity=frozen.config.plan_head_track_velocity)
     arrays, collect_s = collect(opts, progress)
     torch.manual_seed(opts.seed)
     both = opts.target in ("both", "gate")
-    model = BridgeAD(frozen.config.replace(plan_speed_head=True, plan_speed_capped_head=both,
-                                           plan_limit_gate=opts.target == "gate",
-                                           plan_head_track_velocity=opts.track_velocity))
-    # Everything but the heads comes from the input; heads it may already have are not
-    # reused, so every fit starts from the same fresh head.
-    frozen_state = {k: v for k, v in frozen.state_dict().items() if not k.startswith(HEAD_PREFIXES)}
+    if swerve:        # the input's heads are kept; only the swerve head is new
+        config = frozen.config.replace(plan_swerve_head=True)
+        kept = ("swerve.",)
+        heads = [("swerve", "swerve")]
+    else:             # fresh heads, and no swerve head (it was fitted beside other heads)
+        config = frozen.config.replace(plan_speed_head=True, plan_speed_capped_head=both,
+                                       plan_limit_gate=opts.target == "gate",
+                                       plan_head_track_velocity=opts.track_velocity, plan_swerve_head=False)
+        kept = HEAD_PREFIXES
+        # `both` / `gate`: the speed head on the expert's distance, then the limit or gate head beside it
+        second = "gate" if opts.target == "gate" else "limit"
+        heads = [("speed_profile", "expert" if both else opts.target)] + ([("speed_profile_capped", second)]
+                                                                          if both else [])
+    model = BridgeAD(config)
+    # Everything but the heads being fitted comes from the input; heads it may already have
+    # are not reused, so every fit starts from the same fresh head.
+    frozen_state = {k: v for k, v in frozen.state_dict().items() if not k.startswith(kept)}
     missing = model.load_state_dict(frozen_state, strict=False)
-    if missing.unexpected_keys or any(not k.startswith(HEAD_PREFIXES) for k in missing.missing_keys):
+    if missing.unexpected_keys or any(not k.startswith(kept) for k in missing.missing_keys):
         raise ValueError(f"{opts.checkpoint}: weights do not match the model with a speed head")
-    # `both` / `gate`: the speed head on the expert's distance, then the limit or gate head beside it
-    second = "gate" if opts.target == "gate" else "limit"
-    heads = [("speed_profile", "expert" if both else opts.target)] + ([("speed_profile_capped", second)]
-                                                                      if both else [])
     window = max(1, min(100, opts.steps // 4))          # loss means over the first / last steps
     fits = []
     for name, target in heads:
