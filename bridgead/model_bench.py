@@ -52,8 +52,8 @@ def _inputs(config, frame: int, device):
 def measure(config_name: str, device: str, threads: int, frames: int, warmup: int,
             speed_head: bool = False) -> dict:
     """Run in the subprocess: latency (ms) of `frames` warm frames, parameters, peak memory
-    (speed_head: with the speed-profile head and the gate head reading displacement
-    velocities, as the shipped checkpoint has them)."""
+    (speed_head: with the swerve head, the speed-profile head and the gate head reading
+    displacement velocities, as the shipped checkpoint has them)."""
     import resource
 
     import torch
@@ -64,7 +64,8 @@ def measure(config_name: str, device: str, threads: int, frames: int, warmup: in
     torch.set_num_threads(threads)
     torch.manual_seed(0)
     config = get_config(config_name, plan_speed_head=speed_head, plan_speed_capped_head=speed_head,
-                        plan_limit_gate=speed_head, plan_head_track_velocity=speed_head)
+                        plan_limit_gate=speed_head, plan_head_track_velocity=speed_head,
+                        plan_swerve_head=speed_head)
     model = BridgeAD(config).to(device).eval()
     cuda = device.startswith("cuda")
     times, cpu_times = [], []

@@ -185,10 +185,12 @@ def test_learner_driving_lets_the_checkpoint_drive_and_labels_with_the_experts_p
     assert all(f.ego_future_valid.all() for f in dagger.frames)
     # The first state is the same, so is the expert's label for it ...
     assert np.allclose(dagger.frames[0].ego_future, expert.frames[0].ego_future, atol=1e-5)
-    # ... but from then on the learner drove (the shipped model keeps its lane towards the
-    # car 40 m ahead; the expert changes lanes at once), and the labels are the expert's
-    # plans from the learner's states, not the learner's own future.
-    assert abs(dagger.frames[-1].ego2world[1, 3]) < 0.5 < 1.5 < abs(expert.frames[-1].ego2world[1, 3])
+    # ... but from then on the learner drove (the shipped model steers out round the car 40 m
+    # ahead on its own line, sooner than the expert), and the labels are the expert's plans
+    # from the learner's states, not the learner's own future.
+    pairs = zip(dagger.frames, expert.frames, strict=False)        # the learner's scene may end sooner
+    apart = [abs(d.ego2world[1, 3] - e.ego2world[1, 3]) for d, e in pairs]
+    assert max(apart) > 0.5, apart
     assert abs(dagger.frames[0].ego_future[-1, 1]) > 3.0
     f0, f1 = dagger.frames[0], dagger.frames[1]
     driven = (np.linalg.inv(f0.ego2world) @ f1.ego2world)[:2, 3]

@@ -126,15 +126,21 @@ class SwerveHead(_PathAgentHead):
         agent_velocity, agent_size, confidence, classes and, with track_velocity,
         agent_track_velocity, agent_tracked) and the map inputs (map_inputs) -> (B, C) logits."""
         cand = self.candidates(path, speed)
-        b, c = cand.shape[:2]
+        bounds = boundary_features(cand, map_points.detach(), map_boundary.detach())
+        return self.score(cand, bounds, speed, command, **agents)
+
+    def score(self, candidates: torch.Tensor, bounds: torch.Tensor, speed: torch.Tensor,
+              command: torch.Tensor, **agents: torch.Tensor) -> torch.Tensor:
+        """logits from the candidates (B, C, T, 2) and their boundary_features (B, C, 2), given
+        (the fit computes both once per frame, as they do not change) -> (B, C)."""
+        b, c = candidates.shape[:2]
         # every candidate as its own row: (B * C, ...)
         rows = {k: v.repeat_interleave(c, dim=0) for k, v in agents.items() if v is not None}
-        h, ego = self.per_agent(self.agent, cand.flatten(0, 1), speed.repeat_interleave(c, dim=0),
+        h, ego = self.per_agent(self.agent, candidates.flatten(0, 1), speed.repeat_interleave(c, dim=0),
                                 command.repeat_interleave(c, dim=0), **rows)         # (B C, N, H), (B C, E)
         pooled = h.amax(dim=1) if h.shape[1] else torch.zeros(b * c, h.shape[-1]).to(h)
         which = torch.eye(c).to(h)[None].expand(b, -1, -1).flatten(0, 1)             # (B C, C)
-        bounds = boundary_features(cand, map_points.detach(), map_boundary.detach()).flatten(0, 1)
-        return self.out(torch.cat([pooled, ego, which, bounds], dim=-1)).reshape(b, c)
+        return self.out(torch.cat([pooled, ego, which, bounds.flatten(0, 1)], dim=-1)).reshape(b, c)
 
     def forward(self, path: torch.Tensor, speed: torch.Tensor, command: torch.Tensor,
                 map_points: torch.Tensor, map_boundary: torch.Tensor,

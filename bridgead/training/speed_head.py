@@ -251,11 +251,12 @@ def fit(head: torch.nn.Module, arrays: dict[str, np.ndarray], target: str, opts:
     BlockingGateHead with a binary cross-entropy on gate_labels; "swerve": the SwerveHead
     with a cross-entropy on swerve_labels."""
     from bridgead.model.speed_profile import gate_labels, limit_loss, progress_loss, standing_stop_distance
-    from bridgead.model.swerve import swerve_labels
     from bridgead.training.schedule import lr_factor
 
     data = {k: torch.as_tensor(v) for k, v in arrays.items()}
     n = len(data["speed"])
+    if target == "swerve":   # the candidates, their boundary features and labels do not change: once
+        data.update(_swerve_frames(head, data))
     generator = torch.Generator().manual_seed(opts.seed)
     optimizer = torch.optim.AdamW(head.parameters(), lr=opts.lr, weight_decay=opts.weight_decay)
     losses = []
@@ -278,11 +279,11 @@ def fit(head: torch.nn.Module, arrays: dict[str, np.ndarray], target: str, opts:
             per_agent = F.binary_cross_entropy_with_logits(head.logits(**inputs), labels, reduction="none")
             loss = (per_agent * weights).sum() / weights.sum().clamp(min=1.0)
         elif target == "swerve":
-            labels, weights = swerve_labels(head.candidates(inputs["path"], inputs["speed"]),
-                                            batch["ego_future"].float(), valid)
-            logits = head.logits(**inputs, **{k: batch[k].float() for k in MAP_KEYS})
-            per_frame = F.cross_entropy(logits, labels, reduction="none")
-            loss = (per_frame * weights).sum() / weights.sum().clamp(min=1.0)
+            agents = {k: v for k, v in inputs.items() if k not in ("path", "speed", "command")}
+            logits = head.score(batch["swerve_candidates"], batch["swerve_bounds"], inputs["speed"],
+                                inputs["command"], **agents)
+            per_frame = F.cross_entropy(logits, batch["swerve_label"], reduction="none")
+            loss = (per_frame * batch["swerve_weight"]).sum() / batch["swerve_weight"].sum().clamp(min=1.0)
         elif target == "limit":
             loss = limit_loss(head(**inputs), batch["target_capped"], batch["target_expert"], valid)
         else:
@@ -301,6 +302,26 @@ def fit(head: torch.nn.Module, arrays: dict[str, np.ndarray], target: str, opts:
         bar.close()
     head.eval()
     return losses
+
+
+def _swerve_frames(head: torch.nn.Module, data: dict[str, torch.Tensor], chunk: int = 1024
+                   ) -> dict[str, torch.Tensor]:
+    """Per cached frame, the swerve head's candidates (F, C, T, 2), their boundary features
+    (F, C, 2), and its label and weight (F,) (bridgead.model.swerve.swerve_labels)."""
+    from bridgead.model.swerve import boundary_features, swerve_labels
+
+    parts: dict[str, list[torch.Tensor]] = {k: [] for k in ("candidates", "bounds", "label", "weight")}
+    with torch.no_grad():
+        for i in range(0, len(data["speed"]), chunk):
+            cand = head.candidates(data["path"][i:i + chunk].float(), data["speed"][i:i + chunk].float())
+            parts["candidates"].append(cand)
+            parts["bounds"].append(boundary_features(cand, data["map_points"][i:i + chunk].float(),
+                                                     data["map_boundary"][i:i + chunk].float()))
+            label, weight = swerve_labels(cand, data["ego_future"][i:i + chunk].float(),
+                                          data["ego_future_valid"][i:i + chunk].bool())
+            parts["label"].append(label)
+            parts["weight"].append(weight)
+    return {f"swerve_{k}": torch.cat(v) for k, v in parts.items()}
 
 
 def train_speed_head(opts: SpeedHeadOptions, progress: bool = True) -> dict:
