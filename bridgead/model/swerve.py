@@ -105,7 +105,8 @@ class SwerveHead(_PathAgentHead):
     """Scores the sideways shifts of the chosen path (offset_paths): per candidate, the
     agents' features in its frame through a shared MLP and the maximum over agents, the
     ego features, the candidate's offset (one-hot) and its road-boundary features -> one
-    logit. An untrained head (zero last layer, keep bias) keeps the mode's path."""
+    logit. An untrained head (zero last layer: every logit ties, and ties keep the mode's
+    path) keeps it."""
 
     def __init__(self, t_plan: int, num_classes: int, num_commands: int, hidden: int,
                  track_velocity: bool = False, offsets: tuple[float, ...] = SWERVE_OFFSETS_M) -> None:
