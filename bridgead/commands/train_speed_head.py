@@ -1,6 +1,7 @@
 """`bridgead train-speed-head --data DIR [DIR ...] --checkpoint CKPT --out CKPT`.
 
-Adds the learned speed-profile head (bridgead.model.speed_profile) to a trained model:
+Adds the learned speed-profile head and its companion (bridgead.model.speed_profile), or a
+swerve head beside them (bridgead.model.swerve, `--target swerve`), to a trained model:
 the model plays every scene once with its weights frozen, the head's inputs are cached
 (bridgead.training.speed_head), and the head is fitted on them. The input checkpoint is
 never modified; rerunning after an interruption reuses the cached scenes.

@@ -132,8 +132,9 @@ def progress_loss(progress: torch.Tensor, target: torch.Tensor, valid: torch.Ten
 
 
 class _PathAgentHead(nn.Module):
-    """What both heads share: the features of the agents in the chosen path's frame and of
-    the ego, and a shared MLP applied to each agent conditioned on the ego's.
+    """What the heads share (speed, limit, gate, and the swerve head of model/swerve.py):
+    the features of the agents in the chosen path's frame and of the ego, and a shared MLP
+    applied to each agent conditioned on the ego's.
     track_velocity: each agent also gets its velocity from its displacement since the last
     frame and whether it has one (bridgead.model.displacement;
     BridgeADConfig.plan_head_track_velocity)."""
