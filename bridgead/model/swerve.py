@@ -148,10 +148,11 @@ class SwerveHead(_PathAgentHead):
                 **agents: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """The same inputs as logits -> (the chosen candidate's path (B, T, 2), its offset (B,) m).
         Ties (an untrained head) keep the mode's path."""
-        z = self.logits(path, speed, command, map_points, map_boundary, **agents)
+        cand = self.candidates(path, speed)
+        bounds = boundary_features(cand, map_points.detach(), map_boundary.detach())
+        z = self.score(cand, bounds, speed, command, **agents)
         z = z + 1e-6 * F.one_hot(torch.tensor(KEEP_INDEX), z.shape[1]).to(z)          # ties: keep
         best = z.argmax(dim=1)                                                           # (B,)
-        cand = self.candidates(path, speed)
         chosen = cand[torch.arange(len(best)), best]
         shift = torch.as_tensor(self.offsets, dtype=path.dtype, device=path.device)[best]
         return chosen, shift

@@ -277,13 +277,13 @@ def fit(head: torch.nn.Module, arrays: dict[str, np.ndarray], target: str, opts:
             stop = standing_stop_distance(inputs["path"], inputs["agent_xy"], inputs["agent_size"])
             labels, weights = gate_labels(stop, batch["target_capped"], batch["target_expert"], valid)
             per_agent = F.binary_cross_entropy_with_logits(head.logits(**inputs), labels, reduction="none")
-            loss = (per_agent * weights).sum() / weights.sum().clamp(min=1.0)
+            loss = _weighted_mean(per_agent, weights)
         elif target == "swerve":
             agents = {k: v for k, v in inputs.items() if k not in ("path", "speed", "command")}
             logits = head.score(batch["swerve_candidates"], batch["swerve_bounds"], inputs["speed"],
                                 inputs["command"], **agents)
-            per_frame = F.cross_entropy(logits, batch["swerve_label"], reduction="none")
-            loss = (per_frame * batch["swerve_weight"]).sum() / batch["swerve_weight"].sum().clamp(min=1.0)
+            loss = _weighted_mean(F.cross_entropy(logits, batch["swerve_label"], reduction="none"),
+                                  batch["swerve_weight"])
         elif target == "limit":
             loss = limit_loss(head(**inputs), batch["target_capped"], batch["target_expert"], valid)
         else:
@@ -302,6 +302,12 @@ def fit(head: torch.nn.Module, arrays: dict[str, np.ndarray], target: str, opts:
         bar.close()
     head.eval()
     return losses
+
+
+def _weighted_mean(values: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
+    """sum(values x weights) / sum(weights), over a weight sum of at least 1 (a minibatch
+    with no weighted item gives 0, not NaN)."""
+    return (values * weights).sum() / weights.sum().clamp(min=1.0)
 
 
 def _swerve_frames(head: torch.nn.Module, data: dict[str, torch.Tensor], chunk: int = 1024
@@ -348,13 +354,13 @@ def train_speed_head(opts: SpeedHeadOptions, progress: bool = True) -> dict:
     both = opts.target in ("both", "gate")
     if swerve:        # the input's heads are kept; only the swerve head is new
         config = frozen.config.replace(plan_swerve_head=True)
-        kept = ("swerve.",)
+        fresh = ("swerve.",)
         heads = [("swerve", "swerve")]
     else:             # fresh heads, and no swerve head (it was fitted beside other heads)
         config = frozen.config.replace(plan_speed_head=True, plan_speed_capped_head=both,
                                        plan_limit_gate=opts.target == "gate",
                                        plan_head_track_velocity=opts.track_velocity, plan_swerve_head=False)
-        kept = HEAD_PREFIXES
+        fresh = HEAD_PREFIXES
         # `both` / `gate`: the speed head on the expert's distance, then the limit or gate head beside it
         second = "gate" if opts.target == "gate" else "limit"
         heads = [("speed_profile", "expert" if both else opts.target)] + ([("speed_profile_capped", second)]
@@ -362,9 +368,9 @@ def train_speed_head(opts: SpeedHeadOptions, progress: bool = True) -> dict:
     model = BridgeAD(config)
     # Everything but the heads being fitted comes from the input; heads it may already have
     # are not reused, so every fit starts from the same fresh head.
-    frozen_state = {k: v for k, v in frozen.state_dict().items() if not k.startswith(kept)}
+    frozen_state = {k: v for k, v in frozen.state_dict().items() if not k.startswith(fresh)}
     missing = model.load_state_dict(frozen_state, strict=False)
-    if missing.unexpected_keys or any(not k.startswith(kept) for k in missing.missing_keys):
+    if missing.unexpected_keys or any(not k.startswith(fresh) for k in missing.missing_keys):
         raise ValueError(f"{opts.checkpoint}: weights do not match the model with a speed head")
     window = max(1, min(100, opts.steps // 4))          # loss means over the first / last steps
     fits = []
