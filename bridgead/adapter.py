@@ -31,6 +31,8 @@ class BridgeADPlanner:
     checkpoint None loads the shipped default (bridgead/checkpoints/bridgead_cpu.pt) for
     the cpu configuration; without one it raises unless allow_random_init=True (tests).
     Aux outputs keep boxes and map elements whose score is at least `score_threshold`.
+    `swerve_keep_margin` (None: the checkpoint's) overrides the swerve head's
+    plan_swerve_keep_margin; ValueError for a checkpoint without a swerve head.
     """
 
     name = "bridgead"
@@ -38,7 +40,8 @@ class BridgeADPlanner:
 
     def __init__(self, checkpoint: str | Path | None = None, config: str | BridgeADConfig | None = "cpu",
                  device: str = "cpu", num_threads: int = 1, allow_random_init: bool = False,
-                 ablation: str | None = None, score_threshold: float = 0.3, seed: int = 0) -> None:
+                 ablation: str | None = None, score_threshold: float = 0.3, seed: int = 0,
+                 swerve_keep_margin: float | None = None) -> None:
         if num_threads < 1:
             raise ValueError(f"num_threads must be >= 1, got {num_threads}")
         if str(device).startswith("cuda") and not torch.cuda.is_available():
@@ -72,6 +75,12 @@ class BridgeADPlanner:
             raise ValueError(f"no BridgeAD checkpoint given and no shipped default at {DEFAULT_CHECKPOINT}; "
                              "pass checkpoint=PATH (train one with the training command), or "
                              "allow_random_init=True to plan with untrained weights on purpose")
+        if swerve_keep_margin is not None:
+            if self.model.swerve is None:
+                raise ValueError(f"swerve_keep_margin {swerve_keep_margin} given, but the model "
+                                 f"({self.checkpoint or 'untrained'}) has no swerve head")
+            self.model.config = self.model.config.replace(plan_swerve_keep_margin=float(swerve_keep_margin))
+            self.model.swerve.keep_margin = self.model.config.plan_swerve_keep_margin
         self.config: BridgeADConfig = self.model.config
 
     def reset(self) -> None:

@@ -107,6 +107,14 @@ def test_http_planner_block_takes_the_node_options():
                                                  "lease_wait_s: -1}"))
 
 
+def test_bridgead_planner_block_takes_a_swerve_keep_margin_of_at_least_zero():
+    c = parse_campaign(GOOD.replace("{name: expert}", "{name: bridgead, swerve_keep_margin: 1.5}"), "c.yaml")
+    assert c.planner.swerve_keep_margin == 1.5
+    for bad in ("-1", ".inf", "high"):
+        assert "swerve_keep_margin" in _error(GOOD.replace("{name: expert}",
+                                                           f"{{name: bridgead, swerve_keep_margin: {bad}}}"))
+
+
 @pytest.mark.parametrize("option,value,message", [
     ("--safety", "bogus", "--safety"),
     ("--planner", "magic", "unknown planner 'magic'"),

@@ -47,6 +47,17 @@ def test_threshold_filters_aux():
     assert np.all(plan.aux.box_scores >= 0.99)
 
 
+def test_a_swerve_keep_margin_overrides_the_checkpoint_s_and_needs_a_swerve_head():
+    from bridgead.adapter import DEFAULT_CHECKPOINT
+    from bridgead.model.checkpoint import load_checkpoint
+    shipped = load_checkpoint(DEFAULT_CHECKPOINT)[0].config.plan_swerve_keep_margin
+    planner = BridgeADPlanner(swerve_keep_margin=shipped + 2.0)
+    assert planner.model.swerve.keep_margin == shipped + 2.0 == planner.config.plan_swerve_keep_margin
+    assert BridgeADPlanner().model.swerve.keep_margin == shipped
+    with pytest.raises(ValueError, match="has no swerve head"):
+        make(swerve_keep_margin=1.0)
+
+
 def test_reproducible_and_reset_clears_memory():
     a, b = make(), make()
     first = run(a, [0, 1, 2])

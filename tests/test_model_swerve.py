@@ -13,6 +13,7 @@ from bridgead.model.swerve import (
     SWERVE_OFFSETS_M,
     SwerveHead,
     boundary_features,
+    choose,
     offset_paths,
     swerve_labels,
 )
@@ -116,6 +117,36 @@ def test_an_untrained_head_keeps_the_mode_s_path_and_a_trained_one_moves_it():
     agents = ("agent_", "confidence", "classes")
     empty = {k: v[:, :0] if k.startswith(agents) else v for k, v in inputs.items()}
     assert head(**empty)[0].shape == (1, 6, 2)
+
+
+def test_a_shift_is_taken_only_when_it_beats_the_mode_s_own_path_by_the_keep_margin():
+    logits = torch.zeros(3, len(SWERVE_OFFSETS_M))
+    logits[0, 0] = 1.0                      # a shift 1.0 above keep
+    logits[1, 4] = 0.4                      # a shift 0.4 above keep
+    logits[2, KEEP_INDEX] = 2.0             # keep is the highest
+    assert choose(logits).tolist() == [0, 4, KEEP_INDEX]
+    assert choose(logits, 0.5).tolist() == [0, KEEP_INDEX, KEEP_INDEX]
+    assert choose(logits, 1.0).tolist() == [KEEP_INDEX] * 3          # equal to the margin: keep
+    # inside the head: the favoured shift's lead over the mode's own path decides
+    inputs = _head_inputs()
+    head = SwerveHead(6, 6, 3, 16)
+    _favour(head, 0)
+    logits = head.logits(**inputs)[0]
+    lead = float(logits[0] - logits[KEEP_INDEX])
+    assert lead > 0
+    head.keep_margin = 0.9 * lead
+    assert float(head(**inputs)[1]) == SWERVE_OFFSETS_M[0]
+    head.keep_margin = 1.1 * lead
+    chosen, shift = head(**inputs)
+    assert float(shift) == 0.0 and torch.equal(chosen, inputs["path"])
+    cfg = get_config("cpu").replace(plan_speed_head=True, plan_swerve_head=True, plan_swerve_keep_margin=1.5)
+    assert BridgeAD(cfg).swerve.keep_margin == 1.5
+
+
+@pytest.mark.parametrize("margin", [-0.5, float("inf"), float("nan")])
+def test_a_keep_margin_must_be_finite_and_not_negative(margin):
+    with pytest.raises(ValueError, match="plan_swerve_keep_margin"):
+        get_config("cpu").replace(plan_speed_head=True, plan_swerve_head=True, plan_swerve_keep_margin=margin)
 
 
 def test_the_model_drives_the_shifted_path_its_swerve_head_chooses():

@@ -117,6 +117,10 @@ def test_bad_options_are_refused_before_anything_is_written(pipeline, tmp_path, 
         _options(pipeline, tmp_path, steps=0).validate()
     with pytest.raises(ValueError, match="target must be one of both, gate, capped, expert"):
         _options(pipeline, tmp_path, target="oracle").validate()
+    with pytest.raises(ValueError, match="keep margin -1.0 must be finite and >= 0"):
+        _options(pipeline, tmp_path, target="swerve", keep_margin=-1.0).validate()
+    with pytest.raises(ValueError, match="is for --target swerve"):
+        _options(pipeline, tmp_path, keep_margin=1.0).validate()
     rc = cli_main(["train-speed-head", "--data", str(data), "--checkpoint", str(tmp_path / "nope.pt"),
                    "--out", str(tmp_path / "o.pt")])
     assert rc == 2 and "does not exist" in capsys.readouterr().err
@@ -250,14 +254,17 @@ def test_target_gate_fits_the_gate_head_in_the_limit_head_s_place(pipeline, tmp_
 def test_target_swerve_fits_only_the_swerve_head_beside_the_checkpoint_s_heads(pipeline, tmp_path):
     first = _options(pipeline, tmp_path, target="gate", track_velocity=True)
     train_speed_head(first, progress=False)
-    opts = _options(pipeline, tmp_path, checkpoint=first.out, out=tmp_path / "swerve.pt", target="swerve")
+    opts = _options(pipeline, tmp_path, checkpoint=first.out, out=tmp_path / "swerve.pt", target="swerve",
+                    keep_margin=0.5)
     summary = train_speed_head(opts, progress=False)
     assert [(f["head"], f["target"]) for f in summary["fits"]] == [("swerve", "swerve")]
+    assert summary["keep_margin"] == 0.5
     assert summary["track_velocity"]                       # what the checkpoint's heads read
     assert summary["loss_end"] < summary["loss_start"]
     model, _ = load_checkpoint(opts.out)
     base, _ = load_checkpoint(first.out)
     assert model.config.plan_swerve_head and model.config.plan_limit_gate and model.swerve.track_velocity
+    assert model.config.plan_swerve_keep_margin == model.swerve.keep_margin == 0.5
     base_state = base.state_dict()
     for key, value in model.state_dict().items():          # the gate and speed heads are kept
         if not key.startswith("swerve."):

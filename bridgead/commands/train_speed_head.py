@@ -39,6 +39,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="the heads also read each agent's velocity from its displacement since the "
                              "last frame (docs/training.md, \"Displacement velocities\"); with --target "
                              "swerve the checkpoint's heads decide")
+    parser.add_argument("--keep-margin", type=float, default=0.0,
+                        help="with --target swerve: the logit margin by which a shift must beat the "
+                             "mode's own path (stored in the checkpoint; docs/training.md)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--workers", type=int, default=2, help="processes playing scenes through the model")
     parser.add_argument("--threads", type=int, default=None, help="torch CPU threads per process")
@@ -54,7 +57,7 @@ def main(args: argparse.Namespace) -> int:
                                 steps=args.steps, batch_size=args.batch_size, lr=args.lr,
                                 weight_decay=args.weight_decay, seed=args.seed, workers=args.workers,
                                 threads=args.threads, target=args.target,
-                                track_velocity=args.track_velocity).validate()
+                                track_velocity=args.track_velocity, keep_margin=args.keep_margin).validate()
         summary = train_speed_head(opts)
     except (FileNotFoundError, ValueError, FloatingPointError) as exc:
         print(f"bridgead train-speed-head: {exc}", file=sys.stderr)

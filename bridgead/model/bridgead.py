@@ -103,7 +103,8 @@ class BridgeAD(nn.Module):
         second = BlockingGateHead if config.plan_limit_gate else ClearanceLimitHead
         self.speed_profile_capped = second(*head_args) if config.plan_speed_capped_head else None
         self.displacement = DisplacementTracker() if config.plan_head_track_velocity else None
-        self.swerve = SwerveHead(*head_args) if config.plan_swerve_head else None
+        self.swerve = (SwerveHead(*head_args, keep_margin=config.plan_swerve_keep_margin)
+                       if config.plan_swerve_head else None)
         cached = min(config.t_mot, config.t_m2m + config.memory_frames)
         self.memory = MemoryQueue(config.memory_frames, cached, config.t_plan)
         self.criterion = BridgeADLoss(config)

@@ -84,6 +84,10 @@ class BridgeADConfig:
     # detected agents and the predicted road boundaries (bridgead.model.swerve.SwerveHead).
     # Needs plan_speed_head. This testbed's addition.
     plan_swerve_head: bool = False
+    # How much higher (logit units) a shifted candidate must score than the mode's own path
+    # before the swerve head takes it: a threshold set after the fit, trading the swerves
+    # that avoid a collision against the shifts in normal driving (docs/training.md).
+    plan_swerve_keep_margin: float = 0.0
     # --- image encoder ---
     backbone_block: str = "bottleneck"       # "basic" (ResNet-18/34 style) or "bottleneck" (ResNet-50 style)
     backbone_layers: tuple[int, ...] = (3, 4, 6, 3)
@@ -160,6 +164,8 @@ class BridgeADConfig:
             problems.append("plan_head_track_velocity needs plan_speed_head (it is a feature of the heads)")
         if self.plan_swerve_head and not self.plan_speed_head:
             problems.append("plan_swerve_head needs plan_speed_head (the speed head times the shifted path)")
+        if not 0.0 <= self.plan_swerve_keep_margin < float("inf"):
+            problems.append(f"plan_swerve_keep_margin {self.plan_swerve_keep_margin} must be finite and >= 0")
         if self.backbone_block not in ("basic", "bottleneck"):
             problems.append(f"backbone_block {self.backbone_block!r} is not 'basic' or 'bottleneck'")
         if len(self.backbone_layers) != 4 or len(self.backbone_widths) != 4:
@@ -259,7 +265,7 @@ VARIANT_FIELDS = frozenset({field for change in ABLATIONS.values() for field in 
                            | {"plan_cruise_prior", "agent_topk", "plan_score_loss", "plan_score_temperature",
                               "plan_clearance_score", "plan_clearance_brake",
                               "plan_speed_head", "plan_speed_capped_head", "plan_head_track_velocity",
-                              "plan_limit_gate", "plan_swerve_head"})
+                              "plan_limit_gate", "plan_swerve_head", "plan_swerve_keep_margin"})
 
 
 def get_config(name: str, **overrides: object) -> BridgeADConfig:

@@ -106,12 +106,15 @@ class SwerveHead(_PathAgentHead):
     agents' features in its frame through a shared MLP and the maximum over agents, the
     ego features, the candidate's offset (one-hot) and its road-boundary features -> one
     logit. An untrained head (zero last layer: every logit ties, and ties keep the mode's
-    path) keeps it."""
+    path) keeps it. A shifted candidate is taken only when its logit beats the mode's own by
+    more than keep_margin (logit units; 0: the highest logit)."""
 
     def __init__(self, t_plan: int, num_classes: int, num_commands: int, hidden: int,
-                 track_velocity: bool = False, offsets: tuple[float, ...] = SWERVE_OFFSETS_M) -> None:
+                 track_velocity: bool = False, offsets: tuple[float, ...] = SWERVE_OFFSETS_M,
+                 keep_margin: float = 0.0) -> None:
         super().__init__(t_plan, num_classes, num_commands, track_velocity)
         self.offsets = tuple(offsets)
+        self.keep_margin = float(keep_margin)
         self.agent = mlp(self.agent_dims + self.ego_dims, hidden, hidden)
         self.out = mlp(hidden + self.ego_dims + len(self.offsets) + 2, hidden, 1)
         nn.init.zeros_(self.out[-1].weight)
@@ -147,15 +150,22 @@ class SwerveHead(_PathAgentHead):
                 map_points: torch.Tensor, map_boundary: torch.Tensor,
                 **agents: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """The same inputs as logits -> (the chosen candidate's path (B, T, 2), its offset (B,) m).
-        Ties (an untrained head) keep the mode's path."""
+        Ties (an untrained head) keep the mode's path, and so does a shift whose logit is not
+        keep_margin above the mode's own."""
         cand = self.candidates(path, speed)
         bounds = boundary_features(cand, map_points.detach(), map_boundary.detach())
         z = self.score(cand, bounds, speed, command, **agents)
-        z = z + 1e-6 * F.one_hot(torch.tensor(KEEP_INDEX), z.shape[1]).to(z)          # ties: keep
-        best = z.argmax(dim=1)                                                           # (B,)
+        best = choose(z, self.keep_margin)                                               # (B,)
         chosen = cand[torch.arange(len(best)), best]
         shift = torch.as_tensor(self.offsets, dtype=path.dtype, device=path.device)[best]
         return chosen, shift
+
+
+def choose(logits: torch.Tensor, keep_margin: float = 0.0) -> torch.Tensor:
+    """(B, C) logits -> (B,) the chosen candidate: the highest, where a shifted one must beat
+    the mode's own (KEEP_INDEX) by more than keep_margin; ties keep."""
+    bonus = (keep_margin + 1e-6) * F.one_hot(torch.tensor(KEEP_INDEX), logits.shape[1]).to(logits)
+    return (logits + bonus).argmax(dim=1)
 
 
 LABEL_MARGIN_M = 0.25    # a shifted candidate is the label only when this much nearer than the mode's own

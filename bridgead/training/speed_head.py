@@ -66,6 +66,7 @@ class SpeedHeadOptions:
     threads: int | None = None
     target: str = "both"
     track_velocity: bool = False       # the heads also read displacement velocities (model/displacement.py)
+    keep_margin: float = 0.0           # swerve: the checkpoint's plan_swerve_keep_margin (model/swerve.py)
 
     def validate(self) -> SpeedHeadOptions:
         problems = []
@@ -79,6 +80,10 @@ class SpeedHeadOptions:
             problems.append(f"workers must be >= 1, got {self.workers}")
         if self.target not in TARGETS:
             problems.append(f"target must be one of {', '.join(TARGETS)}, got {self.target!r}")
+        if not 0.0 <= self.keep_margin < math.inf:
+            problems.append(f"keep margin {self.keep_margin} must be finite and >= 0")
+        elif self.keep_margin and self.target != "swerve":
+            problems.append(f"a keep margin ({self.keep_margin}) is for --target swerve, not {self.target!r}")
         if self.out.resolve() == self.checkpoint.resolve():
             problems.append(f"--out {self.out} is the input checkpoint (write the result elsewhere)")
         if problems:
@@ -353,13 +358,14 @@ def train_speed_head(opts: SpeedHeadOptions, progress: bool = True) -> dict:
     torch.manual_seed(opts.seed)
     both = opts.target in ("both", "gate")
     if swerve:        # the input's heads are kept; only the swerve head is new
-        config = frozen.config.replace(plan_swerve_head=True)
+        config = frozen.config.replace(plan_swerve_head=True, plan_swerve_keep_margin=opts.keep_margin)
         fresh = ("swerve.",)
         heads = [("swerve", "swerve")]
     else:             # fresh heads, and no swerve head (it was fitted beside other heads)
         config = frozen.config.replace(plan_speed_head=True, plan_speed_capped_head=both,
                                        plan_limit_gate=opts.target == "gate",
-                                       plan_head_track_velocity=opts.track_velocity, plan_swerve_head=False)
+                                       plan_head_track_velocity=opts.track_velocity, plan_swerve_head=False,
+                                       plan_swerve_keep_margin=0.0)
         fresh = HEAD_PREFIXES
         # `both` / `gate`: the speed head on the expert's distance, then the limit or gate head beside it
         second = "gate" if opts.target == "gate" else "limit"
@@ -384,6 +390,7 @@ def train_speed_head(opts: SpeedHeadOptions, progress: bool = True) -> dict:
                "data": [str(d) for d in opts.data], "frames": int(len(arrays["speed"])), "steps": opts.steps,
                "batch_size": opts.batch_size, "lr": opts.lr, "weight_decay": opts.weight_decay,
                "seed": opts.seed, "target": opts.target, "track_velocity": opts.track_velocity,
+               "keep_margin": opts.keep_margin,
                "loss_window": window,
                "loss_start": fits[0]["loss_start"], "loss_end": fits[0]["loss_end"], "fits": fits,
                "collect_s": collect_s, "fit_s": sum(f["fit_s"] for f in fits)}

@@ -20,6 +20,8 @@ def build_bridgead_planner(spec: dict[str, Any]) -> Planner:
         kwargs["config"] = spec["config"]
     if spec.get("device"):
         kwargs["device"] = spec["device"]
+    if spec.get("swerve_keep_margin") is not None:
+        kwargs["swerve_keep_margin"] = spec["swerve_keep_margin"]
     return BridgeADPlanner(**kwargs)
 
 
