@@ -37,7 +37,7 @@ class PlannerSpec(_Strict):
     config: str | None = None              # bridgead: "cpu" | "paper"
     device: str | None = None              # bridgead: "cpu" | "cuda"
     # bridgead: overrides the checkpoint's plan_swerve_keep_margin (logit units; docs/training.md)
-    swerve_keep_margin: float | None = Field(default=None, ge=0, allow_inf_nan=False)
+    swerve_keep_margin: float | None = Field(default=None, allow_inf_nan=False)
     urls: list[str] | None = None          # http: model node URLs
     timeout_s: float | None = Field(default=None, gt=0)   # http: per-request timeout
     lease_wait_s: float | None = Field(default=None, ge=0)  # http: wait while every node is busy

@@ -107,10 +107,12 @@ def test_http_planner_block_takes_the_node_options():
                                                  "lease_wait_s: -1}"))
 
 
-def test_bridgead_planner_block_takes_a_swerve_keep_margin_of_at_least_zero():
+def test_bridgead_planner_block_takes_a_finite_swerve_keep_margin():
     c = parse_campaign(GOOD.replace("{name: expert}", "{name: bridgead, swerve_keep_margin: 1.5}"), "c.yaml")
     assert c.planner.swerve_keep_margin == 1.5
-    for bad in ("-1", ".inf", "high"):
+    assert parse_campaign(GOOD.replace("{name: expert}", "{name: bridgead, swerve_keep_margin: -1}"),
+                          "c.yaml").planner.swerve_keep_margin == -1.0
+    for bad in (".inf", ".nan", "high"):
         assert "swerve_keep_margin" in _error(GOOD.replace("{name: expert}",
                                                            f"{{name: bridgead, swerve_keep_margin: {bad}}}"))
 

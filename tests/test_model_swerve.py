@@ -127,6 +127,8 @@ def test_a_shift_is_taken_only_when_it_beats_the_mode_s_own_path_by_the_keep_mar
     assert choose(logits).tolist() == [0, 4, KEEP_INDEX]
     assert choose(logits, 0.5).tolist() == [0, KEEP_INDEX, KEEP_INDEX]
     assert choose(logits, 1.0).tolist() == [KEEP_INDEX] * 3          # equal to the margin: keep
+    logits[2, 1] = 1.5                      # a shift 0.5 below keep
+    assert choose(logits, -0.6).tolist() == [0, 4, 1]                 # a negative margin favours shifts
     # inside the head: the favoured shift's lead over the mode's own path decides
     inputs = _head_inputs()
     head = SwerveHead(6, 6, 3, 16)
@@ -143,8 +145,8 @@ def test_a_shift_is_taken_only_when_it_beats_the_mode_s_own_path_by_the_keep_mar
     assert BridgeAD(cfg).swerve.keep_margin == 1.5
 
 
-@pytest.mark.parametrize("margin", [-0.5, float("inf"), float("nan")])
-def test_a_keep_margin_must_be_finite_and_not_negative(margin):
+@pytest.mark.parametrize("margin", [float("-inf"), float("inf"), float("nan")])
+def test_a_keep_margin_must_be_finite(margin):
     with pytest.raises(ValueError, match="plan_swerve_keep_margin"):
         get_config("cpu").replace(plan_speed_head=True, plan_swerve_head=True, plan_swerve_keep_margin=margin)
 

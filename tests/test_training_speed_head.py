@@ -117,8 +117,8 @@ def test_bad_options_are_refused_before_anything_is_written(pipeline, tmp_path, 
         _options(pipeline, tmp_path, steps=0).validate()
     with pytest.raises(ValueError, match="target must be one of both, gate, capped, expert"):
         _options(pipeline, tmp_path, target="oracle").validate()
-    with pytest.raises(ValueError, match="keep margin -1.0 must be finite and >= 0"):
-        _options(pipeline, tmp_path, target="swerve", keep_margin=-1.0).validate()
+    with pytest.raises(ValueError, match="keep margin nan must be a finite number"):
+        _options(pipeline, tmp_path, target="swerve", keep_margin=float("nan")).validate()
     with pytest.raises(ValueError, match="is for --target swerve"):
         _options(pipeline, tmp_path, keep_margin=1.0).validate()
     rc = cli_main(["train-speed-head", "--data", str(data), "--checkpoint", str(tmp_path / "nope.pt"),

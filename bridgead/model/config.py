@@ -9,6 +9,7 @@ T_plan 6, K 3, T_m2m 6, T_p2p 3, 704x256 input, ResNet-50 (BridgeAD-S).
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 
 from bridgead.interface import ACTOR_CLASSES, CAMERA_NAMES, MAP_CLASSES, T_MOT, T_PLAN
@@ -85,8 +86,9 @@ class BridgeADConfig:
     # Needs plan_speed_head. This testbed's addition.
     plan_swerve_head: bool = False
     # How much higher (logit units) a shifted candidate must score than the mode's own path
-    # before the swerve head takes it: a threshold set after the fit, trading the swerves
-    # that avoid a collision against the shifts in normal driving (docs/training.md).
+    # before the swerve head takes it (negative: it may score that much lower): a threshold
+    # set after the fit, trading the swerves that avoid a collision against the shifts in
+    # normal driving (docs/training.md).
     plan_swerve_keep_margin: float = 0.0
     # --- image encoder ---
     backbone_block: str = "bottleneck"       # "basic" (ResNet-18/34 style) or "bottleneck" (ResNet-50 style)
@@ -164,8 +166,8 @@ class BridgeADConfig:
             problems.append("plan_head_track_velocity needs plan_speed_head (it is a feature of the heads)")
         if self.plan_swerve_head and not self.plan_speed_head:
             problems.append("plan_swerve_head needs plan_speed_head (the speed head times the shifted path)")
-        if not 0.0 <= self.plan_swerve_keep_margin < float("inf"):
-            problems.append(f"plan_swerve_keep_margin {self.plan_swerve_keep_margin} must be finite and >= 0")
+        if not math.isfinite(self.plan_swerve_keep_margin):
+            problems.append(f"plan_swerve_keep_margin {self.plan_swerve_keep_margin} must be a finite number")
         if self.backbone_block not in ("basic", "bottleneck"):
             problems.append(f"backbone_block {self.backbone_block!r} is not 'basic' or 'bottleneck'")
         if len(self.backbone_layers) != 4 or len(self.backbone_widths) != 4:

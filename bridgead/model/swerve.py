@@ -107,7 +107,8 @@ class SwerveHead(_PathAgentHead):
     ego features, the candidate's offset (one-hot) and its road-boundary features -> one
     logit. An untrained head (zero last layer: every logit ties, and ties keep the mode's
     path) keeps it. A shifted candidate is taken only when its logit beats the mode's own by
-    more than keep_margin (logit units; 0: the highest logit)."""
+    more than keep_margin (logit units; 0: the highest logit; negative: a shift may score up to
+    that much below the mode's own)."""
 
     def __init__(self, t_plan: int, num_classes: int, num_commands: int, hidden: int,
                  track_velocity: bool = False, offsets: tuple[float, ...] = SWERVE_OFFSETS_M,

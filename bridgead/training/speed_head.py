@@ -80,8 +80,8 @@ class SpeedHeadOptions:
             problems.append(f"workers must be >= 1, got {self.workers}")
         if self.target not in TARGETS:
             problems.append(f"target must be one of {', '.join(TARGETS)}, got {self.target!r}")
-        if not 0.0 <= self.keep_margin < math.inf:
-            problems.append(f"keep margin {self.keep_margin} must be finite and >= 0")
+        if not math.isfinite(self.keep_margin):
+            problems.append(f"keep margin {self.keep_margin} must be a finite number")
         elif self.keep_margin and self.target != "swerve":
             problems.append(f"a keep margin ({self.keep_margin}) is for --target swerve, not {self.target!r}")
         if self.out.resolve() == self.checkpoint.resolve():
