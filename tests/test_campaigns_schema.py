@@ -117,6 +117,29 @@ def test_bridgead_planner_block_takes_a_finite_swerve_keep_margin():
                                                            f"{{name: bridgead, swerve_keep_margin: {bad}}}"))
 
 
+def test_a_swerve_keep_margin_for_a_checkpoint_without_a_swerve_head_is_refused_before_the_run(tmp_path):
+    import torch
+
+    from bridgead.model.bridgead import BridgeAD
+    from bridgead.model.checkpoint import save_checkpoint
+    from bridgead.model.config import get_config
+    from campaigns.planners.bridgead_planner import unavailable_reason
+    torch.manual_seed(0)
+    small = get_config("cpu", image_height=64, image_width=128)
+    plain = save_checkpoint(tmp_path / "plain.pt", BridgeAD(small))
+    campaign = tmp_path / "c.yaml"
+    campaign.write_text(GOOD.replace("{name: expert}", f"{{name: bridgead, checkpoint: {plain}, "
+                                                       "swerve_keep_margin: 1.0}"))
+    out = tmp_path / "out"
+    proc = subprocess.run([sys.executable, "-m", "bridgead.cli", "run", str(campaign), "--out", str(out)],
+                          capture_output=True, text=True, cwd=ROOT)
+    assert proc.returncode == 2, proc.stderr
+    assert f"swerve_keep_margin is set, but checkpoint {plain} has no swerve head" in proc.stderr
+    assert not out.exists()
+    # the shipped checkpoint has one
+    assert unavailable_reason({"name": "bridgead", "swerve_keep_margin": 1.0}) is None
+
+
 @pytest.mark.parametrize("option,value,message", [
     ("--safety", "bogus", "--safety"),
     ("--planner", "magic", "unknown planner 'magic'"),

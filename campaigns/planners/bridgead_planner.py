@@ -34,8 +34,19 @@ def unavailable_reason(spec: dict[str, Any]) -> str | None:
         return f"bridgead.adapter is missing ({exc})"
     ckpt = spec.get("checkpoint")
     if ckpt is not None:
-        return None if Path(ckpt).is_file() else f"checkpoint {ckpt} does not exist"
-    if (spec.get("config") in (None, "cpu")) and DEFAULT_CHECKPOINT.is_file():
-        return None
-    return (f"no checkpoint given and no shipped default at {DEFAULT_CHECKPOINT}; set planner.checkpoint "
-            "in the campaign file, or use --planner expert")
+        if not Path(ckpt).is_file():
+            return f"checkpoint {ckpt} does not exist"
+    elif (spec.get("config") in (None, "cpu")) and DEFAULT_CHECKPOINT.is_file():
+        ckpt = DEFAULT_CHECKPOINT
+    else:
+        return (f"no checkpoint given and no shipped default at {DEFAULT_CHECKPOINT}; set planner.checkpoint "
+                "in the campaign file, or use --planner expert")
+    if spec.get("swerve_keep_margin") is not None:
+        from bridgead.model.checkpoint import read_checkpoint
+        try:
+            has_swerve = bool(read_checkpoint(ckpt)["config"].get("plan_swerve_head"))
+        except ValueError as exc:
+            return str(exc)
+        if not has_swerve:
+            return f"swerve_keep_margin is set, but checkpoint {ckpt} has no swerve head"
+    return None
