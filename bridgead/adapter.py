@@ -18,6 +18,7 @@ from bridgead.model import geometry as geo
 from bridgead.model.bridgead import BridgeAD
 from bridgead.model.checkpoint import load_checkpoint
 from bridgead.model.config import VARIANT_FIELDS, BridgeADConfig, apply_ablation, get_config
+from bridgead.model.swerve import set_keep_margin
 
 DEFAULT_CHECKPOINT = Path(__file__).resolve().parent / "checkpoints" / "bridgead_cpu.pt"
 
@@ -76,11 +77,7 @@ class BridgeADPlanner:
                              "pass checkpoint=PATH (train one with the training command), or "
                              "allow_random_init=True to plan with untrained weights on purpose")
         if swerve_keep_margin is not None:
-            if self.model.swerve is None:
-                raise ValueError(f"swerve_keep_margin {swerve_keep_margin} given, but the model "
-                                 f"({self.checkpoint or 'untrained'}) has no swerve head")
-            self.model.config = self.model.config.replace(plan_swerve_keep_margin=float(swerve_keep_margin))
-            self.model.swerve.keep_margin = self.model.config.plan_swerve_keep_margin
+            set_keep_margin(self.model, swerve_keep_margin, str(self.checkpoint or "the untrained model"))
         self.config: BridgeADConfig = self.model.config
 
     def reset(self) -> None:

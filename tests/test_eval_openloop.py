@@ -192,6 +192,49 @@ def test_eval_openloop_command_reports_every_metric_on_generated_data(capsys):
     assert all(np.isfinite(result[k]) for k in ("plan_l2_avg", "plan_collision_avg", "det_nds"))
 
 
+def test_eval_openloop_takes_a_swerve_keep_margin_in_place_of_the_checkpoint_s(capsys):
+    from bridgead.cli import main
+
+    data = tiny_dataset()
+    results = {}
+    for margin in ("-100", "100"):      # always shift / never shift (the shipped checkpoint has the head)
+        assert main(["eval-openloop", "--data", str(data), "--max-scenes", "1", "--threads", "2",
+                     "--swerve-keep-margin", margin, "--json"]) == 0
+        results[margin] = json.loads(capsys.readouterr().out)
+        assert results[margin]["swerve_keep_margin"] == float(margin)
+    assert results["-100"]["plan_l2_avg"] > results["100"]["plan_l2_avg"] + 0.1
+    assert results["-100"]["det_map"] == results["100"]["det_map"]          # only the plan changes
+    # a checkpoint without a swerve head is refused with a clear error
+    assert main(["eval-openloop", "--data", str(data), "--checkpoint", str(tiny_checkpoint()),
+                 "--swerve-keep-margin", "1", "--json"]) == 2
+    assert "has no swerve head" in capsys.readouterr().err
+
+
+def test_eval_openloop_takes_several_directories_as_one_split(tmp_path, capsys):
+    import shutil
+
+    from bridgead.cli import main
+
+    data, ckpt = tiny_dataset(), tiny_checkpoint()
+    halves = [tmp_path / "a", tmp_path / "b"]
+    scenes = sorted(data.glob("scene_*.npz"))
+    assert len(scenes) >= 2
+    for half, group in zip(halves, (scenes[:1], scenes[1:]), strict=True):
+        half.mkdir()
+        for shard in group:
+            for part in (shard, shard.with_suffix(".json")):
+                shutil.copy(part, half / part.name)
+    args = ["eval-openloop", "--checkpoint", str(ckpt), "--json", "--data"]
+    assert main(args + [str(data)]) == 0
+    whole = json.loads(capsys.readouterr().out)
+    assert main(args + [str(h) for h in halves]) == 0
+    split = json.loads(capsys.readouterr().out)
+    assert split["data"] == [str(h) for h in halves] and split["frames"] == whole["frames"]
+    assert split["plan_l2_avg"] == pytest.approx(whole["plan_l2_avg"])
+    assert main(args + [str(halves[0]), str(halves[0])]) == 2
+    assert "given twice" in capsys.readouterr().err
+
+
 def test_a_closed_loop_run_with_the_trained_checkpoint(tmp_path):
     from campaigns.jobs import plan_jobs
     from campaigns.runner import execute_run

@@ -15,12 +15,15 @@ from pathlib import Path
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--data", type=Path, required=True, help="held-out dataset directory")
+    parser.add_argument("--data", type=Path, nargs="+", required=True,
+                        help="held-out dataset directory (several are evaluated as one split)")
     parser.add_argument("--checkpoint", type=Path, default=None,
                         help="checkpoint (default: the shipped bridgead/checkpoints/bridgead_cpu.pt)")
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--max-scenes", type=int, default=None)
     parser.add_argument("--threads", type=int, default=None, help="torch CPU threads")
+    parser.add_argument("--swerve-keep-margin", type=float, default=None,
+                        help="the swerve head's keep margin in place of the checkpoint's (docs/training.md)")
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
 
@@ -45,7 +48,9 @@ def main(args: argparse.Namespace) -> int:
         from bridgead.adapter import DEFAULT_CHECKPOINT
         checkpoint = DEFAULT_CHECKPOINT
     try:
-        result = evaluate(checkpoint, args.data, device=args.device, max_scenes=args.max_scenes)
+        data = args.data[0] if len(args.data) == 1 else tuple(args.data)
+        result = evaluate(checkpoint, data, device=args.device, max_scenes=args.max_scenes,
+                          swerve_keep_margin=args.swerve_keep_margin)
     except (FileNotFoundError, ValueError) as exc:
         print(f"bridgead eval-openloop: {exc}", file=sys.stderr)
         return 2

@@ -57,12 +57,18 @@ def _pred_map(out: dict) -> tuple[list[np.ndarray], np.ndarray, np.ndarray]:
     return lines, np.array(classes, np.int64), np.array(scores)
 
 
-def evaluate(checkpoint: Path, data: Path, device: str = "cpu", max_scenes: int | None = None,
-             progress: bool = True) -> dict:
-    """All open-loop metrics of `checkpoint` on the scenes under `data`."""
+def evaluate(checkpoint: Path, data: Path | tuple[Path, ...], device: str = "cpu",
+             max_scenes: int | None = None, progress: bool = True,
+             swerve_keep_margin: float | None = None) -> dict:
+    """All open-loop metrics of `checkpoint` on the scenes under `data` (one directory, or
+    several taken as one split; with
+    `swerve_keep_margin`, that margin in place of the checkpoint's; model/swerve.py)."""
     from bridgead.model.checkpoint import load_checkpoint
+    from bridgead.model.swerve import set_keep_margin
 
     model, meta = load_checkpoint(checkpoint, None, device)
+    if swerve_keep_margin is not None:
+        set_keep_margin(model, swerve_keep_margin, str(checkpoint))
     cfg = model.config
     dataset = SceneDataset(data)
     n_scenes = len(dataset) if max_scenes is None else min(max_scenes, len(dataset))
@@ -101,8 +107,11 @@ def evaluate(checkpoint: Path, data: Path, device: str = "cpu", max_scenes: int 
     if bar is not None:
         bar.close()
     infer_s = time.perf_counter() - t0
-    result: dict = {"checkpoint": str(checkpoint), "data": str(data), "scenes": n_scenes,
+    result: dict = {"checkpoint": str(checkpoint),
+                    "data": str(data) if isinstance(data, (str, Path)) else [str(d) for d in data],
+                    "scenes": n_scenes,
                     "frames": len(frames_all), "inference_s": infer_s,
+                    "swerve_keep_margin": cfg.plan_swerve_keep_margin if cfg.plan_swerve_head else None,
                     "checkpoint_meta": {k: meta.get(k) for k in ("stage", "step", "steps", "ablations",
                                                                  "partial")}}
     result.update(planning_metrics(frames_all, plans, modes))

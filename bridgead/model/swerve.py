@@ -169,6 +169,16 @@ def choose(logits: torch.Tensor, keep_margin: float = 0.0) -> torch.Tensor:
     return (logits + bonus).argmax(dim=1)
 
 
+def set_keep_margin(model: nn.Module, margin: float, name: str = "the model") -> None:
+    """Set a BridgeAD model's plan_swerve_keep_margin, in its configuration and its swerve
+    head (a run-time choice: the weights do not depend on it). ValueError where the model
+    has no swerve head or the margin is not finite."""
+    if getattr(model, "swerve", None) is None:
+        raise ValueError(f"a swerve keep margin ({margin}) is given, but {name} has no swerve head")
+    model.config = model.config.replace(plan_swerve_keep_margin=float(margin))
+    model.swerve.keep_margin = model.config.plan_swerve_keep_margin
+
+
 LABEL_MARGIN_M = 0.25    # a shifted candidate is the label only when this much nearer than the mode's own
 
 
