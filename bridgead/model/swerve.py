@@ -130,9 +130,15 @@ class SwerveHead(_PathAgentHead):
         """The other heads' inputs (speed_profile.head_inputs; agents = agent_xy, agent_future,
         agent_velocity, agent_size, confidence, classes and, with track_velocity,
         agent_track_velocity, agent_tracked) and the map inputs (map_inputs) -> (B, C) logits."""
+        return self._scored(path, speed, command, map_points, map_boundary, **agents)[1]
+
+    def _scored(self, path: torch.Tensor, speed: torch.Tensor, command: torch.Tensor,
+                map_points: torch.Tensor, map_boundary: torch.Tensor,
+                **agents: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The same inputs as logits -> (candidates (B, C, T, 2), logits (B, C))."""
         cand = self.candidates(path, speed)
         bounds = boundary_features(cand, map_points.detach(), map_boundary.detach())
-        return self.score(cand, bounds, speed, command, **agents)
+        return cand, self.score(cand, bounds, speed, command, **agents)
 
     def score(self, candidates: torch.Tensor, bounds: torch.Tensor, speed: torch.Tensor,
               command: torch.Tensor, **agents: torch.Tensor) -> torch.Tensor:
@@ -153,9 +159,7 @@ class SwerveHead(_PathAgentHead):
         """The same inputs as logits -> (the chosen candidate's path (B, T, 2), its offset (B,) m).
         Ties (an untrained head) keep the mode's path, and so does a shift whose logit is not
         keep_margin above the mode's own."""
-        cand = self.candidates(path, speed)
-        bounds = boundary_features(cand, map_points.detach(), map_boundary.detach())
-        z = self.score(cand, bounds, speed, command, **agents)
+        cand, z = self._scored(path, speed, command, map_points, map_boundary, **agents)
         best = choose(z, self.keep_margin)                                               # (B,)
         chosen = cand[torch.arange(len(best)), best]
         shift = torch.as_tensor(self.offsets, dtype=path.dtype, device=path.device)[best]
