@@ -1,0 +1,74 @@
+"""The shipped checkpoint's plans, bit for bit, on recorded observations.
+
+`tests/data/shipped_plans.npz` holds 16 observations (two closed-loop runs of
+`campaigns/ncap.yaml` scenarios, `frontal-car-straight` and `vru-pedestrian-left`,
+8 frames each, rendered at the model's 256x96 input) and the outputs the shipped
+checkpoint gave on them at commit fc4ad92, before the heads moved out of the model.
+Refactors must leave every value unchanged; a change of the model or the checkpoint
+that is meant to change plans regenerates the file and says so.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bridgead.interface import CAMERA_NAMES, Command, EgoState, Observation
+
+DATA = Path(__file__).parent / "data" / "shipped_plans.npz"
+
+
+def recorded_runs() -> tuple[dict[str, np.ndarray], list[list[Observation]]]:
+    data = dict(np.load(DATA))
+    runs = []
+    for s in range(int(data["n_scenes"])):
+        frames = []
+        for f in range(int(data["n_frames"])):
+            p = f"s{s}_f{f}_"
+            frames.append(Observation(
+                timestamp=float(data[p + "timestamp"]),
+                images={cam: data[p + "img_" + cam] for cam in CAMERA_NAMES},
+                calibration={cam: (data[p + "K_" + cam], data[p + "c2e_" + cam]) for cam in CAMERA_NAMES},
+                ego2world=data[p + "ego2world"],
+                ego_state=EgoState(speed=float(data[p + "ego_speed"]), velocity=data[p + "ego_velocity"],
+                                   acceleration=data[p + "ego_accel"],
+                                   yaw_rate=float(data[p + "ego_yaw_rate"]), canbus=data[p + "ego_canbus"]),
+                route=data[p + "route"],
+                command=Command(str(data[p + "command"])),
+            ))
+        runs.append(frames)
+    return data, runs
+
+
+@pytest.fixture(scope="module")
+def recorded() -> tuple[dict[str, np.ndarray], list[list[Observation]]]:
+    return recorded_runs()
+
+
+def _drive(planner, runs: list[list[Observation]]) -> list[list]:
+    plans = []
+    for frames in runs:
+        planner.reset()
+        plans.append([planner.plan(obs) for obs in frames])
+    return plans
+
+
+def test_shipped_checkpoint_plans_are_unchanged(recorded) -> None:
+    from bridgead.adapter import BridgeADPlanner
+
+    data, runs = recorded
+    plans = _drive(BridgeADPlanner(), runs)
+    swerved = 0
+    for s, run in enumerate(plans):
+        for f, plan in enumerate(run):
+            p = f"s{s}_f{f}_out_"
+            np.testing.assert_array_equal(plan.trajectory, data[p + "plan"].astype(np.float64),
+                                          err_msg=f"scene {s} frame {f}: plan")
+            np.testing.assert_array_equal(plan.aux.plan_modes, data[p + "plan_modes"].astype(np.float64))
+            assert plan.aux.chosen_mode == int(data[p + "plan_mode_index"])
+            keep = data[p + "box_scores"] >= 0.3
+            np.testing.assert_array_equal(plan.aux.boxes, data[p + "boxes"][keep, :7].astype(np.float64))
+            swerved += float(data[p + "plan_lateral_offset"]) != 0.0
+    assert swerved >= 1, "the recording should exercise the swerve head"
