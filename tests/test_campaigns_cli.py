@@ -23,7 +23,7 @@ SMOKE = str(ROOT / "campaigns" / "smoke.yaml")
 
 def _run(*args: str, check_rc: int | None = 0) -> subprocess.CompletedProcess:
     env = dict(os.environ, MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"))
-    proc = subprocess.run([sys.executable, "-m", "bridgead.cli", *args], capture_output=True, text=True,
+    proc = subprocess.run([sys.executable, "-m", "campaigns.cli", *args], capture_output=True, text=True,
                           cwd=ROOT, env=env, timeout=600)
     if check_rc is not None:
         assert proc.returncode == check_rc, proc.stderr[-3000:]
@@ -113,7 +113,7 @@ def _rows_in(db: Path) -> int:
 
 
 def _start(out: Path, runs: int) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "bridgead.cli", "run", SMOKE, "--out", str(out),
+    return subprocess.Popen([sys.executable, "-m", "campaigns.cli", "run", SMOKE, "--out", str(out),
                              "--workers", "2", "--runs", str(runs)], cwd=ROOT, stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, text=True, start_new_session=True)
 

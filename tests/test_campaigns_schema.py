@@ -92,7 +92,7 @@ def test_cli_rejects_invalid_file_with_exit_2_and_writes_nothing(tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text(GOOD.replace("world: straight", "world: moon"))
     out = tmp_path / "out"
-    proc = subprocess.run([sys.executable, "-m", "bridgead.cli", "run", str(bad), "--out", str(out)],
+    proc = subprocess.run([sys.executable, "-m", "campaigns.cli", "run", str(bad), "--out", str(out)],
                           capture_output=True, text=True, cwd=ROOT)
     assert proc.returncode == 2, proc.stderr
     assert "unknown world 'moon'" in proc.stderr and "bad.yaml:9:" in proc.stderr
@@ -131,7 +131,7 @@ def test_a_swerve_keep_margin_for_a_checkpoint_without_a_swerve_head_is_refused_
     campaign.write_text(GOOD.replace("{name: expert}", f"{{name: bridgead, checkpoint: {plain}, "
                                                        "swerve_keep_margin: 1.0}"))
     out = tmp_path / "out"
-    proc = subprocess.run([sys.executable, "-m", "bridgead.cli", "run", str(campaign), "--out", str(out)],
+    proc = subprocess.run([sys.executable, "-m", "campaigns.cli", "run", str(campaign), "--out", str(out)],
                           capture_output=True, text=True, cwd=ROOT)
     assert proc.returncode == 2, proc.stderr
     assert f"swerve_keep_margin is set, but checkpoint {plain} has no swerve head" in proc.stderr
@@ -148,7 +148,7 @@ def test_cli_rejects_bad_overrides_with_exit_2_and_writes_nothing(tmp_path, opti
     good = tmp_path / "good.yaml"
     good.write_text(GOOD)
     out = tmp_path / "out"
-    proc = subprocess.run([sys.executable, "-m", "bridgead.cli", "run", str(good), "--out", str(out),
+    proc = subprocess.run([sys.executable, "-m", "campaigns.cli", "run", str(good), "--out", str(out),
                            option, value], capture_output=True, text=True, cwd=ROOT)
     assert proc.returncode == 2, proc.stderr
     assert message in proc.stderr

@@ -3,7 +3,7 @@
 import subprocess
 import sys
 
-from bridgead import cli
+from campaigns.cli import main as cli
 
 
 def test_every_contract_command_is_registered():
@@ -25,5 +25,5 @@ def test_unknown_command_is_a_usage_error(capsys):
 
 
 def test_console_script_entry_point_runs():
-    proc = subprocess.run([sys.executable, "-m", "bridgead.cli", "--help"], capture_output=True, text=True)
+    proc = subprocess.run([sys.executable, "-m", "campaigns.cli", "--help"], capture_output=True, text=True)
     assert proc.returncode == 0 and "usage: bridgead" in proc.stdout

@@ -178,7 +178,7 @@ def test_map_ap_with_chamfer_thresholds():
 
 
 def test_eval_openloop_command_reports_every_metric_on_generated_data(capsys):
-    from bridgead.cli import main
+    from campaigns.cli.main import main
 
     data, ckpt = tiny_dataset(), tiny_checkpoint()
     assert main(["eval-openloop", "--data", str(data), "--checkpoint", str(ckpt), "--json"]) == 0
@@ -193,7 +193,7 @@ def test_eval_openloop_command_reports_every_metric_on_generated_data(capsys):
 
 
 def test_eval_openloop_takes_a_swerve_keep_margin_in_place_of_the_checkpoint_s(capsys):
-    from bridgead.cli import main
+    from campaigns.cli.main import main
 
     data = tiny_dataset()
     results = {}
@@ -213,7 +213,7 @@ def test_eval_openloop_takes_a_swerve_keep_margin_in_place_of_the_checkpoint_s(c
 def test_eval_openloop_takes_several_directories_as_one_split(tmp_path, capsys):
     import shutil
 
-    from bridgead.cli import main
+    from campaigns.cli.main import main
 
     data, ckpt = tiny_dataset(), tiny_checkpoint()
     halves = [tmp_path / "a", tmp_path / "b"]

@@ -494,7 +494,7 @@ def test_campaign_with_an_unreachable_node_records_clear_run_errors(tmp_path):
 def test_serve_command_starts_a_node_and_rejects_bad_options():
     import subprocess
     import sys
-    proc = subprocess.Popen([sys.executable, "-m", "bridgead.cli", "serve", "--planner", "constant_velocity",
+    proc = subprocess.Popen([sys.executable, "-m", "campaigns.cli", "serve", "--planner", "constant_velocity",
                              "--port", "0"], stderr=subprocess.PIPE, text=True)
     try:
         line = proc.stderr.readline()     # "bridgead serve: constant_velocity on http://127.0.0.1:PORT ..."
@@ -509,7 +509,7 @@ def test_serve_command_starts_a_node_and_rejects_bad_options():
     finally:
         proc.terminate()
         proc.wait(timeout=10)
-    bad = subprocess.run([sys.executable, "-m", "bridgead.cli", "serve", "--port", "70000"],
+    bad = subprocess.run([sys.executable, "-m", "campaigns.cli", "serve", "--port", "70000"],
                          capture_output=True, text=True)
     assert bad.returncode == 2 and "70000" in bad.stderr
 

@@ -175,7 +175,7 @@ def test_cli_refuses_an_unreachable_cluster_before_writing_anything(tmp_path):
     out = tmp_path / "out"
     root = Path(__file__).resolve().parents[1]
     smoke = str(root / "campaigns" / "smoke.yaml")
-    proc = subprocess.run([sys.executable, "-m", "bridgead.cli", "run", smoke, "--out", str(out),
+    proc = subprocess.run([sys.executable, "-m", "campaigns.cli", "run", smoke, "--out", str(out),
                            "--ray", f"127.0.0.1:{port}"],
                           capture_output=True, text=True, cwd=root, timeout=120)
     assert proc.returncode == 2, proc.stderr[-2000:]

@@ -194,9 +194,9 @@ def test_several_data_directories_are_used_together(tmp_path):
 
 
 def test_config_overrides_reach_the_saved_config_and_define_the_run(tmp_path):
-    from bridgead.commands.train import parse_overrides
     from bridgead.model.checkpoint import load_checkpoint
     from bridgead.training import TrainOptions
+    from campaigns.cli.train import parse_overrides
 
     assert parse_overrides(["plan_score_loss=soft", "plan_clearance_score=true", "agent_topk=5",
                             "plan_score_temperature=0.25"]) == {
@@ -251,9 +251,9 @@ def test_train_only_updates_the_named_parameters_and_nothing_else(tmp_path):
 
 
 def test_lr_scale_multiplies_the_learning_rate_of_the_named_parameters(tmp_path):
-    from bridgead.commands.train import parse_lr_scales
     from bridgead.training import TrainOptions
     from bridgead.training.trainer import build_model, param_groups
+    from campaigns.cli.train import parse_lr_scales
 
     assert parse_lr_scales(["clearance=10", "planning.head.score=0.5"]) == {
         "clearance": 10.0, "planning.head.score": 0.5}

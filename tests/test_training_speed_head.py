@@ -9,7 +9,6 @@ import pytest
 import torch
 from pipeline_data import tiny_checkpoint, tiny_dataset
 
-from bridgead.cli import main as cli_main
 from bridgead.model.checkpoint import load_checkpoint, read_checkpoint
 from bridgead.training.speed_head import (
     HEAD_PREFIXES,
@@ -20,6 +19,7 @@ from bridgead.training.speed_head import (
     collect,
     train_speed_head,
 )
+from campaigns.cli.main import main as cli_main
 
 
 @pytest.fixture(scope="module")

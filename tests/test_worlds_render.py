@@ -98,7 +98,7 @@ def test_physics_only_world_cannot_render():
 
 
 def test_render_cli_writes_pngs_and_calibration(tmp_path):
-    from bridgead.cli import main
+    from campaigns.cli.main import main
     assert main(["render", "junction", "--out", str(tmp_path), "--width", "176", "--height", "64"]) == 0
     calib = json.loads((tmp_path / "calibration.json").read_text())
     assert set(calib) == set(CAMERA_NAMES)

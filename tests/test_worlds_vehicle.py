@@ -132,7 +132,7 @@ def test_full_lock_at_speed_stays_on_its_wheels(plant):
 def test_vehicle_check_cli_json(capsys):
     import json
 
-    from bridgead.cli import main
+    from campaigns.cli.main import main
     assert main(["vehicle-check", "--json", "--quick"]) == 0
     out = json.loads(capsys.readouterr().out)  # one JSON object, nothing else on stdout
     for key in ("braking_decel_mps2", "stopping_distance_m", "straight_drift_m", "top_speed_mps",

@@ -1,7 +1,7 @@
-"""The `bridgead` console script.
+"""The `bridgead` console script's dispatcher (`python -m campaigns.cli` runs it too).
 
-Each subcommand lives in its own module under `bridgead.commands` and is imported only
-when invoked, so `bridgead --help` and light commands do not pay for torch or MuJoCo.
+Each subcommand lives in its own module under `campaigns.cli` and is imported only when
+invoked, so `bridgead --help` and light commands do not pay for torch or MuJoCo.
 """
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ import argparse
 import importlib
 import sys
 
-# name -> (module under bridgead.commands, one-line help). Order is the help order.
+# name -> (module under campaigns.cli, one-line help). Order is the help order.
 COMMANDS: dict[str, tuple[str, str]] = {
     "run": ("run", "run a scenario campaign headlessly (resumes in an existing --out DIR)"),
     "report": ("report", "one report placing several result DIRs side by side"),
@@ -40,7 +40,7 @@ def _top_level_help() -> str:
 def build_parser(name: str) -> tuple[argparse.ArgumentParser, object]:
     """The argument parser of one subcommand and the module that runs it."""
     module_name, text = COMMANDS[name]
-    module = importlib.import_module(f"bridgead.commands.{module_name}")
+    module = importlib.import_module(f"campaigns.cli.{module_name}")
     parser = argparse.ArgumentParser(prog=f"bridgead {name}", description=text)
     module.configure(parser)
     return parser, module

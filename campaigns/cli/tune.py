@@ -33,7 +33,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 def main(args: argparse.Namespace) -> int:
     import yaml
 
-    from bridgead.commands.track import build_plant
+    from campaigns.cli.track import build_plant
     from controllers.config import ConfigError, dump_config, load_config
 
     plant = build_plant(args.plant)
