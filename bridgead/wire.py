@@ -199,8 +199,11 @@ def plan_to_response(plan: Plan) -> dict[str, Any]:
     """The JSON body answering POST /infer."""
     aux_out: dict[str, Any] = {}
     aux = plan.aux
-    if aux is not None and aux.boxes is not None:
-        boxes = np.asarray(aux.boxes, dtype=float).reshape(-1, 7)
+    boxes = None if aux is None or aux.boxes is None else np.asarray(aux.boxes, dtype=float).reshape(-1, 7)
+    # No objects: the object fields are left out, not sent as []. NeuroNCAP's client reads
+    # a missing field as empty, but parses [] as a 1-D tensor and refuses it for the N x 5
+    # and N x modes x steps x 2 fields (it checks the number of dimensions).
+    if boxes is not None and len(boxes):
         n = len(boxes)
         aux_out["objects_in_bev"] = boxes[:, [0, 1, 3, 4, 6]].tolist()
         aux_out["object_classes"] = list(aux.box_classes) if aux.box_classes is not None else ["car"] * n
@@ -213,7 +216,7 @@ def plan_to_response(plan: Plan) -> dict[str, Any]:
     if aux is not None:
         for key in ("motion_scores", "plan_modes", "plan_scores", "map_scores", "plan_mode_commands"):
             value = getattr(aux, key)
-            if value is not None:
+            if value is not None and np.asarray(value).size:
                 aux_out[f"bridgead_{key}"] = _list(value)
         if aux.chosen_mode is not None:
             aux_out["bridgead_chosen_mode"] = int(aux.chosen_mode)

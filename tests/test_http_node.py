@@ -28,6 +28,7 @@ from bridgead.wire import (
     decode_image,
     encode_image,
     observation_to_request,
+    plan_to_response,
     request_to_observation,
     response_to_plan,
 )
@@ -199,6 +200,53 @@ def test_neuroncap_response_fields(node):
     assert aux["object_classes"] == ["car", "pedestrian"]
     assert aux["object_ids"] == [7, 9] and len(aux["object_scores"]) == 2
     assert np.asarray(aux["future_trajs"]).shape == (2, 3, 12, 2)
+
+
+# NeuroNCAP's client (neuro_ncap/components/model_api.py, ModelAuxOutput.from_json): a field
+# that is missing or null reads as empty; otherwise torch.tensor(value) must have the expected
+# number of dimensions and the expected size wherever that size is fixed (0 = any).
+NEURONCAP_AUX_SHAPES = {"objects_in_bev": (0, 5), "object_scores": (0,), "object_ids": (0,),
+                        "future_trajs": (0, 0, 0, 2)}
+
+
+def neuroncap_client_reads(response: dict) -> dict[str, torch.Tensor]:
+    aux = response["aux_outputs"]          # the client indexes the key: it must be there
+    parsed = {}
+    for key, shape in NEURONCAP_AUX_SHAPES.items():
+        if aux.get(key) is None:
+            parsed[key] = torch.empty(shape)
+            continue
+        value = torch.tensor(aux[key])
+        assert value.dim() == len(shape), f"{key}: {tuple(value.shape)} for expected {shape}"
+        fixed = [(a, b) for a, b in zip(value.shape, shape, strict=True) if b]
+        assert all(a == b for a, b in fixed), f"{key}: {tuple(value.shape)}"
+        parsed[key] = value
+    classes = aux.get("object_classes", []) or []
+    assert len(classes) == len(parsed["objects_in_bev"])
+    return parsed
+
+
+def _aux_with(n: int, motion: bool) -> PlanAux:
+    rng = np.random.default_rng(n)
+    return PlanAux(boxes=rng.normal(size=(n, 7)), box_scores=rng.uniform(size=n), box_classes=["car"] * n,
+                   track_ids=np.arange(n), motion=rng.normal(size=(n, 3, 12, 2)) if motion else None,
+                   motion_scores=np.full((n, 3), 1 / 3) if motion else None)
+
+
+@pytest.mark.parametrize("aux", [None, _aux_with(0, True), _aux_with(0, False), _aux_with(1, False),
+                                 _aux_with(3, True)], ids=["no-aux", "0-boxes", "0-boxes-no-motion",
+                                                           "1-box", "3-boxes"])
+def test_every_response_field_parses_in_neuroncaps_client(aux):
+    plan = Plan(trajectory=np.cumsum(np.ones((6, 2)), axis=0), aux=aux)
+    response = json.loads(json.dumps(plan_to_response(plan)))
+    parsed = neuroncap_client_reads(response)
+    n = 0 if aux is None else len(aux.boxes)
+    assert parsed["objects_in_bev"].shape[0] == parsed["object_scores"].shape[0] == n
+    assert parsed["object_ids"].shape[0] == n
+    if aux is not None and aux.motion is not None and n:
+        assert tuple(parsed["future_trajs"].shape) == (n, 3, 12, 2)
+    back = response_to_plan(response)          # and the testbed's own client reads it back
+    assert (0 if back.aux is None or back.aux.boxes is None else len(back.aux.boxes)) == n
 
 
 def test_reset_clears_the_planner_state(node):
