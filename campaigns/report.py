@@ -1,9 +1,9 @@
 """summary.json, report.md and PNG plots of a result DIR, and side-by-side comparisons
 (DESIGN.md, "Results").
 
-Tables follow the paper's closed-loop table: NNS and collision rate per family
-(stationary, frontal, side) and their average, with vru, control and progress next to
-them.
+Tables follow NeuroNCAP's closed-loop table: NNS and collision rate per family
+(stationary, frontal, side) and their average (`nns`, NeuroNCAP's score), with vru, the
+mean over every threat family, and progress next to them.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from campaigns.metrics import aggregate
+from campaigns.metrics import HEADLINE, aggregate
 from campaigns.schema import SCENARIO_TYPES, THREAT_TYPES
 from campaigns.store import read_meta, read_rows
 
@@ -23,10 +23,11 @@ PLOTS_DIR = "plots"
 MAX_RUNS_PER_BEV = 10
 
 
-def summarize(rows: list[dict[str, Any]], meta: dict[str, str]) -> dict[str, Any]:
-    """The summary.json object."""
-    agg = aggregate(rows)
+def summarize(rows: list[dict[str, Any]], meta: dict[str, str], allow_incomplete: bool = False
+              ) -> dict[str, Any]:
+    """The summary.json object (scores None for an incomplete result unless allow_incomplete)."""
     expected = int(meta.get("expected_runs", len(rows)))
+    agg = aggregate(rows, expected, allow_incomplete)
     return {
         "campaign": meta.get("campaign"),
         "planner": meta.get("planner"),
@@ -35,9 +36,9 @@ def summarize(rows: list[dict[str, Any]], meta: dict[str, str]) -> dict[str, Any
         "runs": agg["runs"],
         "errors": agg["errors"],
         "expected_runs": expected,
-        "complete": agg["errors"] == 0 and agg["runs"] >= expected,
-        "nns": agg["nns"],
-        "collision_rate": agg["collision_rate"],
+        "complete": agg["complete"],
+        "partial_figures": not agg["complete"] and allow_incomplete,
+        **{name: agg[name] for name in HEADLINE},
         "progress": agg["progress"],
         "by_type": agg["by_type"],
         "by_scenario": agg["by_scenario"],
@@ -67,17 +68,21 @@ def _families(summaries: list[dict[str, Any]]) -> list[str]:
 
 
 def closed_loop_table(summaries: list[dict[str, Any]], labels: list[str]) -> list[str]:
-    """Markdown rows: one line per result, NNS and collision rate per family + average."""
+    """Markdown rows: one line per result, NNS and collision rate per family, NeuroNCAP's
+    average (stationary, frontal, side) and the average over every threat family."""
     fams = _families(summaries)
     threat = [f for f in fams if f in THREAT_TYPES]
-    head = ["result"] + [f"NNS {f}" for f in threat] + ["NNS avg"] + [f"CR {f}" for f in threat] + \
-        ["CR avg", "progress"] + (["progress control"] if "control" in fams else []) + ["runs", "errors"]
+    head = (["result"] + [f"NNS {f}" for f in threat] + ["NNS", "NNS all"] + [f"CR {f}" for f in threat]
+            + ["CR", "CR all", "progress"] + (["progress control"] if "control" in fams else [])
+            + ["runs", "errors"])
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for label, s in zip(labels, summaries, strict=True):
         bt = s["by_type"]
-        cells = [label] + [_fmt(bt.get(f, {}).get("nns")) for f in threat] + [_fmt(s["nns"])]
+        cells = [label] + [_fmt(bt.get(f, {}).get("nns")) for f in threat]
+        cells += [_fmt(s["nns"]), _fmt(s["nns_all"])]
         cells += [_fmt(bt.get(f, {}).get("collision_rate"), pct=True) for f in threat]
-        cells += [_fmt(s["collision_rate"], pct=True), _fmt(s["progress"])]
+        cells += [_fmt(s["collision_rate"], pct=True), _fmt(s["collision_rate_all"], pct=True),
+                  _fmt(s["progress"])]
         if "control" in fams:
             cells.append(_fmt(bt.get("control", {}).get("progress")))
         cells += [str(s["runs"]), str(s["errors"])]
@@ -106,11 +111,11 @@ def _plt():
 
 def plot_nns_by_family(summaries: list[dict[str, Any]], labels: list[str], path: Path) -> None:
     plt = _plt()
-    fams = [f for f in _families(summaries) if f in THREAT_TYPES] + ["overall"]
+    fams = [f for f in _families(summaries) if f in THREAT_TYPES] + ["NeuroNCAP"]
     fig, ax = plt.subplots(figsize=(1.6 + 1.4 * len(fams), 3.2))
     width = 0.8 / max(1, len(summaries))
     for i, (label, s) in enumerate(zip(labels, summaries, strict=True)):
-        vals = [s["by_type"].get(f, {}).get("nns") if f != "overall" else s["nns"] for f in fams]
+        vals = [s["by_type"].get(f, {}).get("nns") if f != "NeuroNCAP" else s["nns"] for f in fams]
         ax.bar(np.arange(len(fams)) + i * width, [v if v is not None else 0 for v in vals], width,
                label=label)
     ax.set_xticks(np.arange(len(fams)) + width * (len(summaries) - 1) / 2, fams)
@@ -189,11 +194,11 @@ def plot_bev(out_dir: Path, scenario_id: str, rows: list[dict[str, Any]], path: 
 
 # ---------------------------------------------------------------------- writers
 
-def write_report(out_dir: str | Path) -> dict[str, Any]:
+def write_report(out_dir: str | Path, allow_incomplete: bool = False) -> dict[str, Any]:
     """Write DIR/summary.json, DIR/report.md and DIR/plots/*.png; return the summary."""
     out = Path(out_dir)
     rows, meta = read_rows(out), read_meta(out)
-    summary = summarize(rows, meta)
+    summary = summarize(rows, meta, allow_incomplete)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     plots = out / PLOTS_DIR
     plots.mkdir(exist_ok=True)
@@ -212,12 +217,15 @@ def write_report(out_dir: str | Path) -> dict[str, Any]:
     if not summary["complete"]:
         missing = max(0, summary["expected_runs"] - summary["runs"] - summary["errors"])
         lines += [f"**Incomplete result**: {summary['errors']} run(s) failed and {missing} did not run; "
-                  "the figures below cover only the finished runs.", ""]
+                  + ("partial figures below count each failed run as a collision scoring 0."
+                     if summary["partial_figures"] else
+                     "no scores are given (`--allow-incomplete` shows partial figures)."), ""]
     lines += ["## Closed loop (NeuroNCAP score, collision rate)", "",
               *closed_loop_table([summary], [summary["planner"] or "?"]), "",
               "NNS = 5 without collision, else 4 max(0, 1 - v_i/v_r); mean over runs per scenario, over "
-              "scenarios per family, average over the threat families present. Progress = distance along "
-              "the route / the no_action run's distance in the same time.", "",
+              "scenarios per family; NNS and CR average NeuroNCAP's families (stationary, frontal, side), "
+              "NNS all and CR all every threat family present. Progress = distance along the route / the "
+              "no_action run's distance in the same time.", "",
               "![NNS by family](plots/nns_by_family.png) ![impact speeds](plots/impact_speeds.png)", ""]
     if summary["safety_stats"]:
         st = summary["safety_stats"]
@@ -239,12 +247,13 @@ def write_report(out_dir: str | Path) -> dict[str, Any]:
     return summary
 
 
-def write_comparison(dirs: list[str | Path], out_file: str | Path) -> list[dict[str, Any]]:
+def write_comparison(dirs: list[str | Path], out_file: str | Path, allow_incomplete: bool = False
+                     ) -> list[dict[str, Any]]:
     """One markdown report placing several result DIRs side by side (plots next to it)."""
     summaries, labels = [], []
     for d in dirs:
         rows, meta = read_rows(d), read_meta(d)
-        summaries.append(summarize(rows, meta))
+        summaries.append(summarize(rows, meta, allow_incomplete))
         labels.append(f"{meta.get('planner', '?')} ({Path(d).name})")
     out = Path(out_file)
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -30,30 +30,66 @@ def _row(sid, typ, collided, n=None, progress=1.0, status="ok"):
             "nns": n, "progress": progress, "v_i": 3.0 if collided else None, "v_r": 10.0, "redraws": 0}
 
 
-def test_aggregation_means_runs_then_scenarios_then_families():
-    rows = [
+def _campaign_rows():
+    return [
         # stationary: scenario A mean 3.0 (5, 1), scenario B mean 5.0 -> family 4.0
         _row("A", "stationary", False, 5.0), _row("A", "stationary", True, 1.0, 0.5),
         _row("B", "stationary", False, 5.0),
         # frontal: one scenario, mean 1.0 -> family 1.0
         _row("C", "frontal", True, 0.0), _row("C", "frontal", True, 2.0),
-        # an error row is counted but not averaged
-        _row("C", "frontal", None, None, None, status="error"),
+        # side: 4.0
+        _row("E", "side", True, 3.0), _row("E", "side", False, 5.0),
+        # vru: 0.5 (not one of NeuroNCAP's families)
+        _row("F", "vru", True, 0.5),
         # control: progress only
         _row("D", "control", False, None, 0.8), _row("D", "control", False, None, 1.0),
     ]
-    agg = aggregate(rows)
+
+
+def test_aggregation_means_runs_then_scenarios_then_families():
+    agg = aggregate(_campaign_rows())
+    assert agg["complete"]
     assert agg["by_scenario"]["A"]["nns"] == pytest.approx(3.0)
     assert agg["by_scenario"]["A"]["collision_rate"] == pytest.approx(0.5)
     assert agg["by_type"]["stationary"]["nns"] == pytest.approx(4.0)
     assert agg["by_type"]["stationary"]["collision_rate"] == pytest.approx(0.25)   # mean of 0.5 and 0
     assert agg["by_type"]["frontal"]["nns"] == pytest.approx(1.0)
-    assert agg["by_type"]["frontal"]["errors"] == 1
     assert agg["by_type"]["control"]["nns"] is None
     assert agg["by_type"]["control"]["progress"] == pytest.approx(0.9)
-    assert agg["nns"] == pytest.approx(2.5)                       # mean of the two threat families
-    assert agg["collision_rate"] == pytest.approx((0.25 + 1.0) / 2)
-    assert agg["runs"] == 7 and agg["errors"] == 1
+    # NeuroNCAP's score: the mean of stationary, frontal and side; vru beside it
+    assert agg["nns"] == pytest.approx((4.0 + 1.0 + 4.0) / 3)
+    assert agg["nns_vru"] == pytest.approx(0.5)
+    assert agg["nns_all"] == pytest.approx((4.0 + 1.0 + 4.0 + 0.5) / 4)
+    assert agg["collision_rate"] == pytest.approx((0.25 + 1.0 + 0.5) / 3)
+    assert agg["collision_rate_vru"] == pytest.approx(1.0)
+    assert agg["collision_rate_all"] == pytest.approx((0.25 + 1.0 + 0.5 + 1.0) / 4)
+    assert agg["runs"] == 10 and agg["errors"] == 0
+
+
+def test_an_incomplete_campaign_has_no_scores_unless_partial_figures_are_asked_for():
+    rows = _campaign_rows() + [_row("C", "frontal", None, None, None, status="error")]
+    agg = aggregate(rows)
+    assert not agg["complete"] and agg["errors"] == 1 and agg["runs"] == 10
+    assert agg["nns"] is agg["nns_all"] is agg["collision_rate"] is agg["progress"] is None
+    assert agg["by_type"]["stationary"]["nns"] is None and agg["by_scenario"]["A"]["nns"] is None
+    assert not aggregate(_campaign_rows(), expected_runs=11)["complete"]      # a run still missing
+    partial = aggregate(rows, allow_incomplete=True)
+    # the error counts as a collision scoring 0: frontal (0 + 2 + 0) / 3
+    assert partial["by_type"]["frontal"]["nns"] == pytest.approx(2.0 / 3)
+    assert partial["by_type"]["frontal"]["collision_rate"] == pytest.approx(1.0)
+    assert partial["by_type"]["frontal"]["errors"] == 1
+
+
+def test_an_error_never_improves_a_score():
+    base = aggregate(_campaign_rows())
+    for i, row in enumerate(_campaign_rows()):
+        rows = _campaign_rows()
+        rows[i] = {**row, "status": "error", "collided": None, "nns": None, "progress": None}
+        agg = aggregate(rows, allow_incomplete=True)
+        for name in ("nns", "nns_all", "progress"):
+            assert agg[name] <= base[name] + 1e-12, (i, name)
+        for name in ("collision_rate", "collision_rate_all"):
+            assert agg[name] >= base[name] - 1e-12, (i, name)
 
 
 def test_seeds_are_stable_across_processes_and_distinct():
