@@ -1,9 +1,11 @@
-"""The two baselines that need no images and no ground truth.
+"""The baselines that need no images and no ground truth.
 
 `no_action`: keeps the speed it had at the first observation of the run along the route
 centre (defines the reference impact speed and the progress denominator).
 `constant_velocity`: extrapolates the ego's current speed and yaw rate (a unicycle),
 ignoring route and scene.
+`stop`: brakes to a standstill at once, straight ahead: a planner that never meets a
+threat in time, so the scores must not reward it (it keeps that hole tested).
 """
 
 from __future__ import annotations
@@ -54,3 +56,23 @@ class ConstantVelocityPlanner:
             x = v / w * np.sin(w * PLAN_TIMES)
             y = v / w * (1.0 - np.cos(w * PLAN_TIMES))
         return Plan(trajectory=np.stack([x, y], axis=1))
+
+
+class StopPlanner:
+    name = "stop"
+    privileged = False
+    needs_images = False
+
+    def __init__(self, decel_mps2: float = 6.0) -> None:
+        if not decel_mps2 > 0:
+            raise ValueError(f"decel_mps2 must be > 0, got {decel_mps2}")
+        self.decel_mps2 = decel_mps2
+
+    def reset(self) -> None:
+        pass
+
+    def plan(self, observation: Observation) -> Plan:
+        v = max(0.0, float(observation.ego_state.speed))
+        t = np.minimum(PLAN_TIMES, v / self.decel_mps2)       # s, braking ends at standstill
+        x = v * t - 0.5 * self.decel_mps2 * t**2
+        return Plan(trajectory=np.stack([x, np.zeros_like(x)], axis=1))
