@@ -145,8 +145,8 @@ def plot_impact_speeds(rows: list[dict[str, Any]], path: Path) -> None:
 
 def plot_bev(out_dir: Path, scenario_id: str, rows: list[dict[str, Any]], path: Path) -> bool:
     """Bird's-eye view of ego and target trajectories of a scenario's runs; x marks collisions."""
+    from bridgead.planar import rectangle
     from campaigns.executors import trajectory_path
-    from campaigns.footprints import rectangle
     plt = _plt()
     fig, ax = plt.subplots(figsize=(7.0, 3.6))
     drawn = 0
@@ -163,7 +163,8 @@ def plot_bev(out_dir: Path, scenario_id: str, rows: list[dict[str, Any]], path: 
             if d["target"].size:
                 tgt = d["target"]                          # (K, 6): t, x, y, yaw, length, width
                 ax.plot(tgt[:, 1], tgt[:, 2], "--", color=color, lw=0.9, alpha=0.7)
-                box = rectangle(*tgt[-1, 1:4], *tgt[-1, 4:6])
+                t_x, t_y, t_yaw, t_len, t_wid = tgt[-1, 1:6]
+                box = rectangle(t_x, t_y, t_len, t_wid, t_yaw)
                 ax.fill(box[:, 0], box[:, 1], color=color, alpha=0.35)
             if "ref_collision" in d:
                 c = d["ref_collision"]

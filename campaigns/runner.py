@@ -7,14 +7,14 @@ and returns one `runs` row. Run errors (planner exception, NaN plan, physics div
 wall-clock timeout, no colliding reference draw) become an `error` row, never an
 exception.
 
-The simulation loop owns time: physics at the world's step (500 Hz), the tracker every
-tracker.dt (20 Hz), the planner every 0.5 s (2 Hz). Each Plan becomes a timed world-frame
-Reference: the current rear-axle position at the planning time, then the waypoints at
-t + 0.5 ... 3.0 s.
+The loop itself (time ownership, plan -> reference, the period, divergence and timeout
+checks) is campaigns.loop's, shared with data generation; this module adds what a
+campaign run measures (`_RunMetrics`) and the safety layer.
 """
 
 from __future__ import annotations
 
+import json
 import math
 import time
 import traceback
@@ -24,22 +24,18 @@ from typing import Any
 
 import numpy as np
 
-from bridgead.interface import PLAN_DT, Plan
-from campaigns.footprints import rectangle, rectangle_distance
+from bridgead.interface import Planner
+from bridgead.planar import corners_distance, rectangle
 from campaigns.hooks import RunHooks
 from campaigns.jobs import RunJob, draw_rng
+from campaigns.loop import LoopHooks, run_loop
 from campaigns.metrics import nns as nns_score
 from campaigns.observation import build_observation
 from campaigns.planners import build_planner, needs_images
-from campaigns.planners.common import PLAN_TIMES, ego_to_world
+from campaigns.safety import build_safety
 from campaigns.schema import THREAT_TYPES, Campaign, ScenarioSpec
-from controllers.interface import Actuation, Reference
 
 TRAJECTORY_HZ = 10.0   # stored trajectories (plots)
-
-
-class RunTimeout(RuntimeError):
-    """A run exceeded its wall-clock budget."""
 
 
 class ReferenceMissError(RuntimeError):
@@ -125,28 +121,54 @@ class SimResult:
     wall_s: float = 0.0
 
 
-def _plan_to_reference(plan: Plan, ego2world: np.ndarray, t: float) -> Reference:
-    xy = ego_to_world(ego2world, np.asarray(plan.trajectory, dtype=float))      # (T_PLAN, 2)
-    start = ego2world[:2, 3][None]
-    return Reference(t=np.concatenate([[t], t + PLAN_TIMES]), xy=np.concatenate([start, xy], axis=0))
+class _RunMetrics(LoopHooks):
+    """The campaign's per-run figures, at the control rate (and 10 Hz trajectories),
+    passing each event on to the run's RunHooks."""
+
+    def __init__(self, world, route, target_id: int | None, traj_every: int, res: SimResult,
+                 hooks: RunHooks | None):
+        self.world, self.route, self.target_id, self.traj_every = world, route, target_id, traj_every
+        self.res, self.hooks = res, hooks
+        self.times: list[float] = []
+        self.stations: list[float] = []
+        self.vels: list[Any] = []
+
+    def on_plan(self, t, observation, plan) -> None:
+        if self.hooks is not None:
+            self.hooks.on_plan(t, observation, plan)
+
+    def on_control(self, t, state, actuation, reference, info) -> None:
+        if self.hooks is not None:
+            self.hooks.on_control(t, state, actuation, reference, info)
+        res = self.res
+        s_route, l_route = self.route.local_coordinates(np.array([state.x, state.y]))
+        self.times.append(t)
+        self.stations.append(float(s_route))
+        self.vels.append(state.velocity_world)
+        res.max_lateral_offset = max(res.max_lateral_offset, abs(float(l_route)))
+        res.max_lat_accel = max(res.max_lat_accel, abs(state.vx * state.yaw_rate))
+        if self.world.is_offroad():
+            res.offroad_steps += 1
+        if self.target_id is not None:
+            res.min_target_distance = _target_gap(self.world, self.target_id, res.min_target_distance)
+
+    def on_step(self, step, state) -> None:
+        if step % self.traj_every == 0:
+            _sample_trajectory(self.world, state, self.target_id, self.res)
 
 
 def _build_safety(spec: dict[str, Any]):
     if spec.get("name", "none") == "none":
         return None
-    try:
-        from campaigns.safety import build_safety
-    except ImportError as exc:
-        raise RuntimeError(f"safety layer {spec['name']!r} needs campaigns.safety, which is missing "
-                           f"({exc})") from None
     return build_safety(spec)
 
 
 def simulate(campaign: Campaign, scenario: ScenarioSpec, draw: Draw, planner, deadline: float,
              hooks: RunHooks | None = None, safety=None, job: RunJob | None = None) -> SimResult:
-    """Drive one run; raises on run errors (the caller turns them into error rows)."""
+    """Drive one run through the shared loop (campaigns.loop); raises on run errors (the
+    caller turns them into error rows)."""
     from controllers import build_tracker
-    from worlds import PhysicsDivergence, build_world
+    from worlds import build_world
 
     wall0 = time.perf_counter()
     world = build_world(scenario.world, route=scenario.ego.route, actors=actor_specs(scenario, draw),
@@ -154,81 +176,26 @@ def simulate(campaign: Campaign, scenario: ScenarioSpec, draw: Draw, planner, de
                         render_size=(campaign.render.width, campaign.render.height))
     try:
         tracker = build_tracker(campaign.controller.name, campaign.controller.config)
-        state = world.reset()
-        tracker.reset(state)
-        planner.reset()
-        if hooks is not None:
-            hooks.on_start(world, scenario, job)
         route = world.route
         privileged = bool(getattr(planner, "privileged", False))
         images = needs_images(planner)
         dt = float(world.dt)
-        ctrl_every = max(1, int(round(tracker.dt / dt)))
-        plan_every = max(ctrl_every, int(round(PLAN_DT / dt)))
-        if plan_every % ctrl_every:
-            raise ValueError(f"planner period {PLAN_DT} s is not a multiple of the tracker period "
-                             f"{tracker.dt} s")
         n_steps = int(round(campaign.duration_of(scenario) / dt))
         traj_every = max(1, int(round(1.0 / (TRAJECTORY_HZ * dt))))
         target_id = next((i + 1 for i, a in enumerate(scenario.actors) if a.target), None)
 
-        res = SimResult(control_dt=ctrl_every * dt)
-        times, stations, vels = [], [], []
-        reference = None
-        actuation = Actuation(0.0, 0.0)
-        for step in range(n_steps):
-            if step % ctrl_every == 0:
-                t = float(world.time)
-                if time.perf_counter() > deadline:
-                    raise RunTimeout(f"run exceeded its wall-clock budget at t = {t:.2f} s")
-                if step % plan_every == 0:
-                    r0 = time.perf_counter()
-                    obs = build_observation(world, route, privileged, images)
-                    r1 = time.perf_counter()
-                    plan = planner.plan(obs)
-                    r2 = time.perf_counter()
-                    if not isinstance(plan, Plan):
-                        raise TypeError(f"planner {planner.name!r} returned {type(plan).__name__}, "
-                                        "not a Plan")
-                    plan.validate()
-                    if safety is not None:
-                        plan = safety.filter_plan(plan, obs)
-                        plan.validate()
-                    res.render_ms.append((r1 - r0) * 1e3)
-                    res.planner_ms.append((r2 - r1) * 1e3)
-                    reference = _plan_to_reference(plan, obs.ego2world, t)
-                    obstacles = safety.obstacles(plan, obs) if safety is not None else None
-                    if hooks is not None:
-                        hooks.on_plan(t, obs, plan)
-                c0 = time.perf_counter()
-                actuation = tracker.step(state, reference, obstacles)
-                res.controller_ms.append((time.perf_counter() - c0) * 1e3)
-                info = tracker.last_info
-                if not str(getattr(info, "status", "ok")).startswith("ok"):
-                    res.tracker_fallbacks += 1
-                if hooks is not None:
-                    hooks.on_control(t, state, actuation, reference, info)
-                # Metrics at the control rate.
-                s_route, l_route = route.local_coordinates(np.array([state.x, state.y]))
-                times.append(t)
-                stations.append(float(s_route))
-                vels.append(state.velocity_world)
-                res.max_lateral_offset = max(res.max_lateral_offset, abs(float(l_route)))
-                res.max_lat_accel = max(res.max_lat_accel, abs(state.vx * state.yaw_rate))
-                if world.is_offroad():
-                    res.offroad_steps += 1
-                if target_id is not None:
-                    res.min_target_distance = _target_gap(world, target_id, res.min_target_distance)
-            if step % traj_every == 0:
-                _sample_trajectory(world, state, target_id, res)
-            state = world.step(actuation)
-            if not state.is_finite():
-                raise PhysicsDivergence(f"ego state is not finite at t = {world.time:.3f} s")
-            if world.collision is not None:
-                res.collided = True
-                res.collision = world.collision
-                break
+        res = SimResult()
+        metrics = _RunMetrics(world, route, target_id, traj_every, res, hooks)
+        end = run_loop(world, tracker, planner, n_steps,
+                       lambda step, t: build_observation(world, route, privileged, images),
+                       hooks=metrics, plan_filter=safety, deadline=deadline,
+                       on_start=None if hooks is None else lambda: hooks.on_start(world, scenario, job))
+        state = end.state
+        res.control_dt, res.tracker_fallbacks = end.control_dt, end.tracker_fallbacks
+        res.planner_ms, res.controller_ms, res.render_ms = end.planner_ms, end.controller_ms, end.render_ms
+        res.collided, res.collision = end.collision is not None, end.collision
         res.sim_time = float(world.time)
+        times, stations, vels = metrics.times, metrics.stations, metrics.vels
         # Final sample, so that distance and trajectories reach the end of the run.
         s_route, _ = route.local_coordinates(np.array([state.x, state.y]))
         times.append(res.sim_time)
@@ -250,8 +217,8 @@ def _target_gap(world, target_id: int, best: float | None) -> float | None:
     """The smaller of `best` and the gap, m, between the ego's and the target's footprints."""
     for a in world.actor_states():
         if a.actor_id == target_id:
-            gap = rectangle_distance(np.asarray(world.ego_footprint(), dtype=float),
-                                     rectangle(a.x, a.y, a.yaw, a.length, a.width))
+            gap = corners_distance(np.asarray(world.ego_footprint(), dtype=float),
+                                   rectangle(a.x, a.y, a.length, a.width, a.yaw))
             return gap if best is None else min(best, gap)
     return best
 
@@ -333,6 +300,21 @@ def _trajectory_payload(res: SimResult, ref: SimResult | None) -> dict[str, Any]
     return out
 
 
+_WORKER_PLANNER: dict[str, Planner] = {}     # this process's planner, by its spec
+
+
+def worker_planner(spec: dict[str, Any]) -> Planner:
+    """The planner for `spec`, built once per process (a worker loads its checkpoint once)
+    and kept across its runs; the loop's `planner.reset()` starts each run afresh. A
+    process keeps only the planner of the last spec it was asked for."""
+    key = json.dumps(spec, sort_keys=True, default=str)
+    planner = _WORKER_PLANNER.get(key)
+    if planner is None:
+        _WORKER_PLANNER.clear()
+        planner = _WORKER_PLANNER[key] = build_planner(spec)
+    return planner
+
+
 def execute_run(campaign: Campaign, job: RunJob, options: RunOptions | None = None) -> dict[str, Any]:
     """One run and its reference; returns a `runs` row (never raises for run errors)."""
     options = options or RunOptions()
@@ -366,7 +348,7 @@ def execute_run(campaign: Campaign, job: RunJob, options: RunOptions | None = No
         if campaign.planner.name == "no_action" and campaign.safety.name == "none" and hooks is None:
             res = ref
         else:
-            planner = build_planner(campaign.planner.model_dump())
+            planner = worker_planner(campaign.planner.model_dump())
             safety = _build_safety(campaign.safety.model_dump())
             try:
                 res = simulate(campaign, scenario, draw, planner, deadline, hooks=hooks, safety=safety,

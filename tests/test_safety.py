@@ -11,8 +11,8 @@ import pytest
 from pydantic import ValidationError
 
 from bridgead.interface import CAMERA_NAMES, Command, EgoState, Observation, Plan, PlanAux
+from bridgead.planar import boxes_overlap, path_headings
 from campaigns.safety import SAFETY_NAMES, build_safety, describe
-from campaigns.safety.geometry import boxes_overlap, path_headings
 from campaigns.safety.layers import stop_along
 from campaigns.safety.rescore import EgoFootprint, check_modes
 

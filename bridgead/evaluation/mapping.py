@@ -18,6 +18,8 @@ from __future__ import annotations
 import numpy as np
 
 from bridgead.interface import MAP_CLASSES
+from bridgead.planar import Bounds as Box
+from bridgead.planar import clip_polyline, resample_polyline
 
 THRESHOLDS = (0.5, 1.0, 1.5)
 SAMPLE_POINTS = 100
@@ -25,35 +27,7 @@ SAMPLE_POINTS = 100
 
 def resample(line: np.ndarray, n: int = SAMPLE_POINTS) -> np.ndarray:
     """(n, 2) points evenly spaced along the polyline (P, 2)."""
-    line = np.asarray(line, np.float64)
-    if len(line) == 1:
-        return np.repeat(line, n, axis=0)
-    seg = np.linalg.norm(np.diff(line, axis=0), axis=1)
-    s = np.concatenate([[0.0], np.cumsum(seg)])
-    if s[-1] <= 0:
-        return np.repeat(line[:1], n, axis=0)
-    t = np.linspace(0.0, s[-1], n)
-    return np.stack([np.interp(t, s, line[:, 0]), np.interp(t, s, line[:, 1])], axis=1)
-
-
-Box = tuple[float, float, float, float]
-
-
-def clip_polyline(line: np.ndarray, box: Box, step: float = 0.25) -> list[np.ndarray]:
-    """Pieces of a polyline inside box (x_min, y_min, x_max, y_max), densified to `step` m."""
-    length = float(np.linalg.norm(np.diff(np.asarray(line), axis=0), axis=1).sum())
-    dense = resample(line, max(2, int(np.ceil(length / step)) + 1))
-    x0, y0, x1, y1 = box
-    inside = (dense[:, 0] >= x0) & (dense[:, 0] <= x1) & (dense[:, 1] >= y0) & (dense[:, 1] <= y1)
-    pieces, start = [], None
-    for i, ok in enumerate(np.append(inside, False)):
-        if ok and start is None:
-            start = i
-        elif not ok and start is not None:
-            if i - start >= 2:
-                pieces.append(dense[start:i])
-            start = None
-    return pieces
+    return resample_polyline(line, n)
 
 
 def chamfer(a: np.ndarray, b: np.ndarray) -> float:

@@ -1,8 +1,9 @@
 """Drive one generated scene with the `expert` in closed loop and record its key frames.
 
-The loop is the campaign runner's (campaigns/runner.py): physics at 500 Hz, the tracker
-at its rate, the planner every 0.5 s, each plan turned into a timed world-frame
-reference (current position, then the waypoints at t + 0.5 ... 3.0 s). At every plan
+The loop is the campaigns' (campaigns/loop.py, with its period, divergence and timeout
+checks): physics at 500 Hz, the tracker at its rate, the planner every 0.5 s, each plan
+turned into a timed world-frame reference (current position, then the waypoints at
+t + 0.5 ... 3.0 s). At every plan
 time up to the scene's duration a key frame is kept: the six images (rendered at the
 rig's render size, resized to the stored size with K scaled to match, JPEG-encoded),
 calibration, ego2world, ego state, command and ground truth. The simulation then runs
@@ -46,6 +47,7 @@ class RecordOptions:
     store_size: tuple[int, int] = (256, 96)       # stored size (the `cpu` model's input)
     jpeg_quality: int = 90
     controller: str = "mpc"
+    timeout_s: float | None = None                # wall-clock budget per scene (None: none)
 
 
 @dataclass(frozen=True)
@@ -85,14 +87,6 @@ def _resize(images: dict[str, np.ndarray], calib: dict, size: tuple[int, int]
 
 def _to_ego(ego2world: np.ndarray, xy: np.ndarray) -> np.ndarray:
     return (np.asarray(xy, np.float64) - ego2world[:2, 3]) @ ego2world[:2, :2]
-
-
-def _plan_to_reference(plan: Plan, ego2world: np.ndarray, t: float):
-    from controllers.interface import Reference
-
-    xy = np.asarray(plan.trajectory, np.float64) @ ego2world[:2, :2].T + ego2world[:2, 3]
-    times = t + PLAN_DT * np.arange(1, T_PLAN + 1)
-    return Reference(t=np.concatenate([[t], times]), xy=np.concatenate([ego2world[:2, 3][None], xy]))
 
 
 def _ground_truth_arrays(world, obs, t: float) -> dict:
@@ -150,84 +144,95 @@ def _target_within(obs, headway_s: float) -> bool:
     return bool(np.any((boxes[:, 0] > 0.0) & (gap < headway_s * np.maximum(closing, 1.0))))
 
 
+class _LabellingDriver:
+    """The planner the loop drives with: the full expert plans every frame (its plan is the
+    label when relabelling); the blind expert (late reaction, until the takeover) or the
+    learner may drive instead."""
+
+    name = "expert"
+
+    def __init__(self, late: LateReaction | None, learner: LearnerDriving | None):
+        from campaigns.planners import build_planner
+
+        self.expert = build_planner("expert")
+        self.late = late
+        self.blind = build_planner("expert") if late is not None else None
+        self.learner = (build_planner({"name": "bridgead", "checkpoint": learner.checkpoint})
+                        if learner is not None else None)
+        self.relabel = late is not None or learner is not None
+        self.labels: list[np.ndarray] = []      # relabel: the full expert's plan per frame
+        self.takeover_t: float | None = None
+
+    def reset(self) -> None:
+        for planner in (self.expert, self.blind, self.learner):
+            if planner is not None:
+                planner.reset()
+
+    def plan(self, obs) -> Plan:
+        plan = self.expert.plan(obs)
+        plan.validate()
+        if self.relabel:
+            self.labels.append(np.asarray(plan.trajectory, np.float32))
+        if self.late is not None:
+            if self.takeover_t is None and _target_within(obs, self.late.headway_s):
+                self.takeover_t = float(obs.timestamp)
+            if self.takeover_t is None:
+                plan = self.blind.plan(_without_targets(obs))
+        elif self.learner is not None:
+            plan = self.learner.plan(obs)
+        return plan
+
+
 def record_scene(scene: SceneSpec, options: RecordOptions = RecordOptions(),
                  late: LateReaction | None = None, learner: LearnerDriving | None = None) -> RecordedScene:
     """Run the scene with the expert (late, learner: see the module docstring; at most one)
-    and return its key frames (images JPEG-encoded)."""
+    through the shared closed loop (campaigns.loop) and return its key frames (images
+    JPEG-encoded)."""
+    import time
+
+    from campaigns.loop import run_loop
     from campaigns.observation import build_observation
-    from campaigns.planners import build_planner
     from controllers import build_tracker
-    from controllers.interface import Actuation
     from worlds import build_world
 
     if late is not None and learner is not None:
         raise ValueError("a scene is recorded with late reaction or with a learner driving, not both")
-    relabel = late is not None or learner is not None      # labels: the expert's plans
     actors = [a.to_spec(actor_id=i + 1) for i, a in enumerate(scene.actors)]
     world = build_world(scene.world, route=scene.route, actors=actors, ego_speed=scene.ego_speed,
                         render_size=options.render_size)
     try:
-        planner = build_planner("expert")
-        blind = build_planner("expert") if late is not None else None
-        driver = (build_planner({"name": "bridgead", "checkpoint": learner.checkpoint})
-                  if learner is not None else None)
-        labels: list[np.ndarray] = []           # relabel: the full expert's plan per frame
-        takeover_t = None
+        driver = _LabellingDriver(late, learner)
         tracker = build_tracker(options.controller)
-        state = world.reset()
-        tracker.reset(state)
-        planner.reset()
-        for other in (blind, driver):
-            if other is not None:
-                other.reset()
         dt = float(world.dt)
-        ctrl_every = max(1, int(round(tracker.dt / dt)))
-        plan_every = int(round(PLAN_DT / dt))
         n_keep = int(math.floor(scene.duration / PLAN_DT + 1e-9)) + 1       # frames at t = 0 ... duration
         n_steps = int(round((scene.duration + T_PLAN * PLAN_DT) / dt))
         frames: list[KeyFrame] = []
         poses: list[np.ndarray] = []            # ego2world at every plan time (kept or not)
-        reference, actuation = None, Actuation(0.0, 0.0)
-        collision_time = None
-        for step in range(n_steps + 1):
-            if step % ctrl_every == 0:
-                t = float(world.time)
-                if step % plan_every == 0:
-                    k = len(poses)
-                    render = k < n_keep
-                    obs = build_observation(world, world.route, privileged=True, with_images=render)
-                    poses.append(np.asarray(obs.ego2world, np.float64))
-                    if render:
-                        frames.append(_key_frame(world, obs, t, options))
-                    if step == n_steps or (driver is not None and not render):
-                        break                   # (a learner's labels need no driven future)
-                    plan = planner.plan(obs)
-                    plan.validate()
-                    if relabel:
-                        labels.append(np.asarray(plan.trajectory, np.float32))
-                    if late is not None:
-                        if takeover_t is None and _target_within(obs, late.headway_s):
-                            takeover_t = t
-                        if takeover_t is None:
-                            plan = blind.plan(_without_targets(obs))
-                    elif driver is not None:
-                        plan = driver.plan(obs)
-                        plan.validate()
-                    reference = _plan_to_reference(plan, obs.ego2world, t)
-                actuation = tracker.step(state, reference)
-            state = world.step(actuation)
-            if world.collision is not None:
-                collision_time = float(world.collision.time)
-                break
-        if not relabel:
+
+        def observe(step: int, t: float):
+            """Keep the key frame of plan time k < n_keep; end at the last step (or, with a
+            learner driving, after its last key frame: its labels need no driven future)."""
+            render = len(poses) < n_keep
+            obs = build_observation(world, world.route, privileged=True, with_images=render)
+            poses.append(np.asarray(obs.ego2world, np.float64))
+            if render:
+                frames.append(_key_frame(world, obs, t, options))
+            if step == n_steps or (learner is not None and not render):
+                return None
+            return obs
+
+        deadline = None if options.timeout_s is None else time.perf_counter() + options.timeout_s
+        end = run_loop(world, tracker, driver, n_steps + 1, observe, deadline=deadline)
+        collision_time = None if end.collision is None else float(end.collision.time)
+        if not driver.relabel:
             _fill_ego_futures(frames, poses)
         else:
-            for frame, label in zip(frames, labels, strict=False):
+            for frame, label in zip(frames, driver.labels, strict=False):
                 frame.ego_future[:] = label
                 frame.ego_future_valid[:] = True
         return RecordedScene(frames=frames, collided=collision_time is not None,
                              collision_time=collision_time, sim_time=float(world.time),
-                             takeover_time=takeover_t)
+                             takeover_time=driver.takeover_t)
     finally:
         world.close()
 

@@ -9,9 +9,10 @@ to the first free node, trying the URLs in turn from a per-process offset; a nod
 leased by another worker answers 409 and the next URL is tried, waiting (up to
 `lease_wait_s`) while all are busy. The lease lives in the node (see
 `bridgead.serve`), so it works across processes and machines (local workers and Ray
-alike). The lease belongs to the process (the runner builds a new planner for every
-run); it ends when the run's planner object is dropped at the end of the run (a
-finalizer posts `/release`), with `end_run()` / `close()`, at interpreter exit, or
+alike). The lease belongs to the process (a worker keeps its planner across runs,
+campaigns.runner.worker_planner); it ends with `end_run()` / `close()` (the runner calls
+`end_run()` after every run), when the planner object is dropped (a finalizer posts
+`/release`), at interpreter exit, or
 lapses when the holder goes quiet (a worker that died). A planner that starts a run
 while its process still holds a node tries that node first, but hands it over when the
 node reports another worker waiting for it, so no worker starves when there are more

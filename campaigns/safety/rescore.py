@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from bridgead.interface import PLAN_DT, PlanAux
-from campaigns.safety.geometry import boxes_overlap, path_headings
+from bridgead.planar import boxes_overlap, path_headings
 
 SCORE_PENALTY = 999.0     # SparseDrive's offset for colliding modes
 

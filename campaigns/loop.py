@@ -1,0 +1,159 @@
+"""The closed loop: one for campaign runs and data generation (DESIGN.md, "Observation ->
+plan -> control").
+
+The loop owns time: physics at the world's step (500 Hz), the tracker every tracker.dt
+(20 Hz), the planner every PLAN_DT (2 Hz). Each Plan becomes a timed world-frame
+Reference: the current rear-axle position at the planning time, then the waypoints at
+t + 0.5 ... 3.0 s. Checks, the same for every caller: the planner period is a multiple
+of the tracker period (ValueError), the wall-clock deadline at every control step
+(RunTimeout), the planner returns a valid Plan (TypeError, ValueError), the ego state
+stays finite (worlds.PhysicsDivergence); a collision ends the loop.
+
+What differs per caller enters from outside: `observe` builds each plan time's
+Observation (and may end the loop there), `LoopHooks` see every plan, control step and
+physics step, a `PlanFilter` (the safety layer) may replace the plan and hand the
+tracker obstacles, and the planner itself may be a wrapper (data generation's expert
+labelling while another planner drives).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+from bridgead.interface import PLAN_DT, Observation, Plan, Planner
+from campaigns.planners.common import PLAN_TIMES, ego_to_world
+from controllers.interface import Actuation, Reference, Tracker, TrackerStepInfo, VehicleState
+
+
+class RunTimeout(RuntimeError):
+    """A run exceeded its wall-clock budget."""
+
+
+class PlanFilter(Protocol):
+    """What the loop needs of a safety layer (campaigns.safety)."""
+
+    def filter_plan(self, plan: Plan, observation: Observation) -> Plan: ...
+
+    def obstacles(self, plan: Plan, observation: Observation) -> Any: ...
+
+
+class LoopHooks:
+    """Per-run specifics; the base class does nothing."""
+
+    def on_plan(self, t: float, observation: Observation, plan: Plan) -> None:
+        """After each (filtered) plan, at 2 Hz."""
+
+    def on_control(self, t: float, state: VehicleState, actuation: Actuation, reference: Reference,
+                   info: TrackerStepInfo) -> None:
+        """After each tracker step, at the tracker's rate."""
+
+    def on_step(self, step: int, state: VehicleState) -> None:
+        """At every physics step, before the world advances."""
+
+
+# observe(step, t) -> the Observation at a plan time, or None to end the loop there.
+Observe = Callable[[int, float], "Observation | None"]
+
+
+@dataclass(frozen=True)
+class Rates:
+    """Physics steps per tracker step and per plan."""
+
+    dt: float
+    ctrl_every: int
+    plan_every: int
+
+
+def loop_rates(world_dt: float, tracker_dt: float) -> Rates:
+    ctrl_every = max(1, int(round(tracker_dt / world_dt)))
+    plan_every = max(ctrl_every, int(round(PLAN_DT / world_dt)))
+    if plan_every % ctrl_every:
+        raise ValueError(f"planner period {PLAN_DT} s is not a multiple of the tracker period "
+                         f"{tracker_dt} s")
+    return Rates(float(world_dt), ctrl_every, plan_every)
+
+
+def plan_to_reference(plan: Plan, ego2world: np.ndarray, t: float) -> Reference:
+    """The plan (ego frame of the observation at t) as a timed world-frame Reference."""
+    xy = ego_to_world(ego2world, np.asarray(plan.trajectory, dtype=float))      # (T_PLAN, 2)
+    start = ego2world[:2, 3][None]
+    return Reference(t=np.concatenate([[t], t + PLAN_TIMES]), xy=np.concatenate([start, xy], axis=0))
+
+
+@dataclass
+class LoopEnd:
+    """How the loop ended, and what it measured on the way."""
+
+    state: VehicleState
+    collision: Any = None                  # the world's collision, or None
+    control_dt: float = 0.05
+    tracker_fallbacks: int = 0
+    planner_ms: list[float] = field(default_factory=list)
+    controller_ms: list[float] = field(default_factory=list)
+    render_ms: list[float] = field(default_factory=list)      # observe()
+
+
+def run_loop(world: Any, tracker: Tracker, planner: Planner, n_steps: int, observe: Observe, *,
+             hooks: LoopHooks | None = None, plan_filter: PlanFilter | None = None,
+             deadline: float | None = None, on_start: Callable[[], None] | None = None) -> LoopEnd:
+    """Reset world, tracker and planner, then drive up to n_steps physics steps.
+
+    deadline: time.perf_counter() value past which the run raises RunTimeout (None: none).
+    on_start: called after the resets, before the first step."""
+    from worlds import PhysicsDivergence
+
+    hooks = hooks or LoopHooks()
+    state = world.reset()
+    tracker.reset(state)
+    planner.reset()
+    if on_start is not None:
+        on_start()
+    rates = loop_rates(float(world.dt), tracker.dt)
+    end = LoopEnd(state=state, control_dt=rates.ctrl_every * rates.dt)
+    reference, obstacles = None, None
+    actuation = Actuation(0.0, 0.0)
+    for step in range(n_steps):
+        if step % rates.ctrl_every == 0:
+            t = float(world.time)
+            if deadline is not None and time.perf_counter() > deadline:
+                raise RunTimeout(f"run exceeded its wall-clock budget at t = {t:.2f} s")
+            if step % rates.plan_every == 0:
+                r0 = time.perf_counter()
+                obs = observe(step, t)
+                if obs is None:
+                    break
+                r1 = time.perf_counter()
+                plan = planner.plan(obs)
+                r2 = time.perf_counter()
+                if not isinstance(plan, Plan):
+                    raise TypeError(f"planner {planner.name!r} returned {type(plan).__name__}, not a Plan")
+                plan.validate()
+                if plan_filter is not None:
+                    plan = plan_filter.filter_plan(plan, obs)
+                    plan.validate()
+                end.render_ms.append((r1 - r0) * 1e3)
+                end.planner_ms.append((r2 - r1) * 1e3)
+                reference = plan_to_reference(plan, obs.ego2world, t)
+                obstacles = plan_filter.obstacles(plan, obs) if plan_filter is not None else None
+                hooks.on_plan(t, obs, plan)
+            c0 = time.perf_counter()
+            actuation = tracker.step(state, reference, obstacles)
+            end.controller_ms.append((time.perf_counter() - c0) * 1e3)
+            info = tracker.last_info
+            if not info.status.startswith("ok"):
+                end.tracker_fallbacks += 1
+            hooks.on_control(t, state, actuation, reference, info)
+        hooks.on_step(step, state)
+        state = world.step(actuation)
+        if not state.is_finite():
+            raise PhysicsDivergence(f"ego state is not finite at t = {world.time:.3f} s")
+        if world.collision is not None:
+            end.collision = world.collision
+            break
+    end.state = state
+    return end
