@@ -9,6 +9,9 @@ Figures (medians over repeated runs; `quick` repeats less):
   shipped checkpoint when there is one, else untrained weights, which cost the same);
 - closed_loop_wall_per_sim_s: the bridgead figure where the model is available, else the
   expert_render one (closed_loop_planner says which);
+- campaign_wall_s_per_run_bridgead: steady-state wall seconds per run (with its no_action
+  reference) of ncap.yaml runs with the shipped model: runs 0-3 (0-1 with quick) of two
+  scenarios on one worker, through the real executor;
 - ncap_*: throughput of campaigns/ncap.yaml with the expert, estimated from a subset (run
   0 of every 2nd scenario, every 6th with quick; each run with its no_action reference)
   driven through the real executor with 1 and 2 worker processes: steady-state wall per
@@ -23,6 +26,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from bridgead.adapter import DEFAULT_CHECKPOINT, BridgeADPlanner
 from campaigns.jobs import plan_jobs
 from campaigns.planners.expert import ExpertPlanner
 from campaigns.runner import RunOptions, draw_jitter, simulate
@@ -30,6 +34,9 @@ from campaigns.schema import load_campaign
 
 NCAP = Path(__file__).resolve().parent / "ncap.yaml"
 LOOP_SCENARIO = "stationary-car-straight"
+# campaign_wall_s_per_run_bridgead: ncap.yaml runs with the shipped model, one worker
+# (which loads the checkpoint once and keeps its planner across runs).
+BRIDGEAD_SCENARIOS = ("stationary-car-straight", "frontal-car-straight")
 
 
 class _RenderingExpert(ExpertPlanner):
@@ -47,21 +54,20 @@ def _loop_wall_per_sim_s(campaign, planner, repeats: int) -> float:
 
 
 def _bridgead_planner():
-    try:
-        from bridgead.adapter import DEFAULT_CHECKPOINT, BridgeADPlanner
-    except ImportError:
-        return None, "missing"
     if DEFAULT_CHECKPOINT.is_file():
         return BridgeADPlanner(num_threads=2), "shipped checkpoint"
     return BridgeADPlanner(num_threads=2, allow_random_init=True), "untrained weights (same cost)"
 
 
-def _throughput(campaign, workers: int, every: int) -> tuple[float, int]:
+def _throughput(campaign, workers: int, every: int, scenarios: tuple[str, ...] | None = None,
+                runs: int = 1) -> tuple[float, int]:
     """Steady-state wall seconds per run: the rows after the first `workers` ones (which
-    carry the workers' start-up, spawn and imports) over the time they took."""
+    carry the workers' start-up, spawn, imports and checkpoint load) over the time they
+    took. Jobs: runs 0 .. runs-1 of every `every`-th scenario (of `scenarios` only, if given)."""
     from campaigns.executors import run_local
     from campaigns.store import ResultsStore
-    jobs = [j for j in plan_jobs(campaign) if j.run_index == 0][::every]
+    ids = [sc.id for sc in campaign.scenarios if scenarios is None or sc.id in scenarios][::every]
+    jobs = [j for j in plan_jobs(campaign) if j.run_index < runs and j.scenario_id in ids]
     stamps: list[float] = []
     with tempfile.TemporaryDirectory() as tmp, ResultsStore(tmp) as store:
         run_local(jobs, campaign, RunOptions(keep_trajectory=False), store, workers=workers,
@@ -83,13 +89,9 @@ def section(quick: bool) -> dict:
     out["closed_loop_wall_per_sim_s_expert"] = _loop_wall_per_sim_s(short, ExpertPlanner(), repeats)
     out["closed_loop_wall_per_sim_s_expert_render"] = _loop_wall_per_sim_s(short, _RenderingExpert(), repeats)
     planner, how = _bridgead_planner()
-    if planner is not None:
-        out["closed_loop_wall_per_sim_s_bridgead"] = _loop_wall_per_sim_s(short, planner, repeats)
-        out["closed_loop_wall_per_sim_s"] = out["closed_loop_wall_per_sim_s_bridgead"]
-        out["closed_loop_planner"] = f"bridgead cpu config, {how}"
-    else:
-        out["closed_loop_wall_per_sim_s"] = out["closed_loop_wall_per_sim_s_expert_render"]
-        out["closed_loop_planner"] = "expert with six-camera rendering (bridgead adapter missing)"
+    out["closed_loop_wall_per_sim_s_bridgead"] = _loop_wall_per_sim_s(short, planner, repeats)
+    out["closed_loop_wall_per_sim_s"] = out["closed_loop_wall_per_sim_s_bridgead"]
+    out["closed_loop_planner"] = f"bridgead cpu config, {how}"
     total = len(plan_jobs(ncap))
     every = 6 if quick else 2
     for workers in (1, 2):
@@ -98,4 +100,9 @@ def section(quick: bool) -> dict:
         out[f"ncap_est_wall_s_{workers}_workers"] = per_run * total
     out["ncap_runs"] = total
     out["ncap_subset_runs"] = n
+    if DEFAULT_CHECKPOINT.is_file():
+        model = load_campaign(NCAP).with_overrides(planner="bridgead")
+        per_run, n = _throughput(model, 1, 1, scenarios=BRIDGEAD_SCENARIOS, runs=2 if quick else 4)
+        out["campaign_wall_s_per_run_bridgead"] = per_run
+        out["campaign_bridgead_runs"] = n
     return out

@@ -18,9 +18,10 @@ from typing import Any, Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from campaigns.planners import PLANNER_NAMES
+
 THREAT_TYPES: tuple[str, ...] = ("stationary", "frontal", "side", "vru")
 SCENARIO_TYPES: tuple[str, ...] = (*THREAT_TYPES, "control")
-PLANNER_NAMES: tuple[str, ...] = ("bridgead", "expert", "no_action", "constant_velocity", "http")
 
 
 class CampaignError(ValueError):
@@ -317,12 +318,7 @@ def _world_checks(campaign: Campaign, root: yaml.Node, path: str) -> None:
 def _safety_check(campaign: Campaign, root: yaml.Node, path: str) -> None:
     if campaign.safety.name == "none":
         return
-    try:
-        from campaigns.safety import build_safety
-    except ImportError as exc:
-        raise CampaignError(f"{position(root, ('safety', 'name'), path)}: safety.name: safety layer "
-                            f"{campaign.safety.name!r} needs campaigns.safety, which is missing "
-                            f"({exc})") from None
+    from campaigns.safety import build_safety
     try:
         build_safety(campaign.safety.model_dump())
     except (ValueError, KeyError, TypeError) as exc:

@@ -78,6 +78,16 @@ class StoreMismatch(RuntimeError):
     """The result DIR was made by another campaign (or other planner/controller)."""
 
 
+def check_identity(out_dir: str | Path, existing: Mapping[str, str], identity: Mapping[str, str]) -> None:
+    """Raise StoreMismatch when a DIR's recorded identity (its meta) differs from this
+    run's in any key both have."""
+    diffs = [f"{k}: DIR has {existing[k]!r}, this run has {v!r}"
+             for k, v in identity.items() if k in existing and existing[k] != v]
+    if diffs:
+        raise StoreMismatch(f"{out_dir} holds results of a different campaign; refusing to "
+                            f"resume into it ({'; '.join(diffs)}). Use another --out DIR.")
+
+
 class ResultsStore:
     """DIR/results.sqlite. `pending(jobs)` says what still has to run; `record(row)`
     commits one run at once."""
@@ -111,12 +121,7 @@ class ResultsStore:
     def bind(self, identity: Mapping[str, str]) -> None:
         """Claim the DIR for a campaign identity (campaign_sha256, planner, ...), or
         raise StoreMismatch when it already belongs to another one."""
-        existing = self.meta()
-        diffs = [f"{k}: DIR has {existing[k]!r}, this run has {v!r}"
-                 for k, v in identity.items() if k in existing and existing[k] != v]
-        if diffs:
-            raise StoreMismatch(f"{self.out_dir} holds results of a different campaign; refusing to "
-                                f"resume into it ({'; '.join(diffs)}). Use another --out DIR.")
+        check_identity(self.out_dir, self.meta(), identity)
         self._db.execute("BEGIN IMMEDIATE")
         for k, v in identity.items():
             self._db.execute("INSERT INTO meta(key, value) VALUES (?, ?) ON CONFLICT(key) DO NOTHING",

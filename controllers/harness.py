@@ -22,9 +22,9 @@ from typing import Any
 
 import numpy as np
 
-from controllers.interface import Plant, Reference, Tracker, VehicleState
+from controllers.interface import Plant, Reference, Tracker, VehicleState, wrap_angle
 from controllers.maneuvers import TimedTrajectory
-from controllers.timed_path import TimedPath, project_polyline, wrap_angle
+from controllers.timed_path import TimedPath, project_polyline
 
 PLAN_PERIOD_S = 0.5
 PLAN_TIMES_S = (0.5, 1.0, 1.5, 2.0, 2.5, 3.0)

@@ -20,6 +20,14 @@ class InvalidReference(ValueError):
     """A reference trajectory that must not be tracked (NaN, too short, bad times, jumps)."""
 
 
+
+def wrap_angle(a: float | np.ndarray) -> float | np.ndarray:
+    """Angle(s) wrapped to [-pi, pi), rad: the yaw convention of the states here (shared
+    with worlds, which may import this contract); a Python float stays one."""
+    if isinstance(a, float | int):
+        return (a + math.pi) % (2.0 * math.pi) - math.pi
+    return (np.asarray(a) + math.pi) % (2.0 * math.pi) - math.pi
+
 @dataclass(frozen=True)
 class VehicleState:
     """State of a car, pose at the rear-axle centre.

@@ -12,10 +12,10 @@ import math
 import numpy as np
 
 from controllers.config import StanleyConfig
-from controllers.interface import Actuation, PredictedObstacle, TrackerStepInfo, VehicleState
+from controllers.interface import Actuation, PredictedObstacle, TrackerStepInfo, VehicleState, wrap_angle
 from controllers.pure_pursuit import predict_pose
 from controllers.speed_pid import SpeedPID
-from controllers.timed_path import TimedPath, project_polyline, wrap_angle
+from controllers.timed_path import TimedPath, project_polyline
 from controllers.tracker_base import TrackerBase
 
 

@@ -141,11 +141,6 @@ class TimedPath:
         return float(np.interp(s, self.s, self.yaw))
 
 
-def wrap_angle(a: float | np.ndarray) -> float | np.ndarray:
-    """Angle(s) wrapped to [-pi, pi)."""
-    return (np.asarray(a) + math.pi) % (2 * math.pi) - math.pi
-
-
 def project_polyline(poly: np.ndarray, yaw: np.ndarray, s_poly: np.ndarray, xy: np.ndarray
                      ) -> tuple[float, float, float, int]:
     """Nearest point of polyline `poly` (M, 2) with headings `yaw` (M,) and arc lengths

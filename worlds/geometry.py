@@ -13,10 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-
-def wrap_angle(a: float) -> float:
-    """Angle wrapped to [-pi, pi), rad."""
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
+from controllers.interface import wrap_angle
 
 
 @dataclass(frozen=True)

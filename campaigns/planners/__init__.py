@@ -36,10 +36,6 @@ def build_planner(spec: dict[str, Any] | str) -> Planner:
         from campaigns.planners.bridgead_planner import build_bridgead_planner
         return build_bridgead_planner(spec)
     if name == "http":
-        try:
-            from campaigns.planners import http
-        except ImportError as exc:
-            raise RuntimeError(f"planner 'http' needs campaigns/planners/http.py, which is missing "
-                               f"({exc})") from None
-        return http.build(spec) if hasattr(http, "build") else http.HttpPlanner(**spec)
+        from campaigns.planners.http import build
+        return build(spec)
     raise ValueError(f"unknown planner {name!r}; known: {', '.join(PLANNER_NAMES)}")

@@ -9,11 +9,8 @@ from bridgead.interface import Planner
 
 
 def build_bridgead_planner(spec: dict[str, Any]) -> Planner:
-    try:
-        from bridgead.adapter import BridgeADPlanner
-    except ImportError as exc:
-        raise RuntimeError(f"planner 'bridgead' needs bridgead.adapter.BridgeADPlanner, which is missing "
-                           f"({exc})") from None
+    from bridgead.adapter import BridgeADPlanner
+
     threads = int(os.environ.get("BRIDGEAD_TORCH_THREADS", "1"))
     kwargs: dict[str, Any] = {"checkpoint": spec.get("checkpoint"), "num_threads": threads}
     if spec.get("config"):
@@ -28,10 +25,9 @@ def build_bridgead_planner(spec: dict[str, Any]) -> Planner:
 def unavailable_reason(spec: dict[str, Any]) -> str | None:
     """Why a `bridgead` planner cannot be built here (checked before a campaign starts), or None."""
     from pathlib import Path
-    try:
-        from bridgead.adapter import DEFAULT_CHECKPOINT
-    except ImportError as exc:
-        return f"bridgead.adapter is missing ({exc})"
+
+    from bridgead.adapter import DEFAULT_CHECKPOINT
+
     ckpt = spec.get("checkpoint")
     if ckpt is not None:
         if not Path(ckpt).is_file():

@@ -261,11 +261,6 @@ def _decode(raw: bytes, url: str, endpoint: str) -> Any:
         raise NodeError(f"model node {url} answered {endpoint} with non-JSON: {raw[:200]!r}") from None
 
 
-def build_http_planner(spec: dict[str, Any]) -> HttpPlanner:
-    """`planner: {name: http, urls: [...]}` -> HttpPlanner (pydantic ValidationError names bad fields)."""
-    return HttpPlanner.from_spec(spec)
-
-
 def build(spec: dict[str, Any]) -> HttpPlanner:
     """What `campaigns.planners.build_planner` calls (its spec may lack `name`)."""
     return HttpPlanner.from_spec({"name": "http", **{k: v for k, v in spec.items() if k != "name"}})

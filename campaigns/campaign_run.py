@@ -1,0 +1,182 @@
+"""Running a campaign into a result DIR, resuming what it already holds: what `bridgead
+run` does (campaigns/cli/run.py is its argument glue).
+
+`run_campaign(request)` validates everything it can before writing anything (the campaign
+file, overrides, the planner's checkpoint, the DIR's identity, a Ray address), then runs
+the pending jobs on local workers or Ray, then writes the report. Bad input raises
+`BadInput` (nothing is written); the return value is the exit code: EXIT_OK when every
+run is ok, EXIT_RUN_ERRORS when some failed.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from campaigns.schema import Campaign, CampaignError, PlannerSpec, load_campaign
+
+EXIT_OK, EXIT_RUN_ERRORS, EXIT_BAD_INPUT = 0, 1, 2
+
+
+class BadInput(ValueError):
+    """The campaign, its overrides or the DIR cannot be run (exit 2, nothing written)."""
+
+
+@dataclass(frozen=True)
+class RunRequest:
+    campaign: str                      # campaign YAML path
+    out: str                           # result DIR
+    planner: str | None = None         # overrides of the file's fields
+    controller: str | None = None
+    runs: int | None = None
+    safety: str | None = None
+    workers: int | None = None         # None: CPU count, at most the number of runs
+    torch_threads: int = 1
+    ray: str | None = None             # "auto" or a cluster address; None: local workers
+    rerun: bool = False                # one .rrd recording per run under DIR/rerun/
+    retry_errors: bool = False
+    no_report: bool = False
+
+
+def load_request_campaign(req: RunRequest) -> Campaign:
+    """The campaign file with the request's overrides, checked to be runnable here."""
+    try:
+        campaign = load_campaign(req.campaign).with_overrides(req.planner, req.controller, req.runs,
+                                                              req.safety)
+        if req.planner is not None:
+            PlannerSpec(name=req.planner)   # validates the name
+    except CampaignError as exc:
+        raise BadInput(str(exc)) from None
+    except ValueError as exc:
+        raise BadInput(f"--planner: {exc}") from None
+    if campaign.planner.name == "bridgead":
+        from campaigns.planners.bridgead_planner import unavailable_reason
+        why = unavailable_reason(campaign.planner.model_dump())
+        if why:
+            raise BadInput(f"planner bridgead: {why}")
+    return campaign
+
+
+def campaign_identity(campaign: Campaign) -> dict[str, str]:
+    """What a result DIR is bound to: a resumed DIR must match it."""
+    return {"campaign_sha256": campaign.source_sha256, "campaign": campaign.name,
+            "planner": campaign.planner.name, "controller": campaign.controller.name,
+            "safety": campaign.safety.name}
+
+
+class _Progress:
+    """runs done / total, ETA and the running NNS on stderr."""
+
+    def __init__(self, total: int, already: int):
+        from tqdm import tqdm
+        # Redrawn often on a terminal, every 10 s into a log file.
+        self.bar = tqdm(total=total, initial=already, file=sys.stderr, unit="run", dynamic_ncols=True,
+                        desc="campaign", smoothing=0.1, mininterval=0.5 if sys.stderr.isatty() else 10.0)
+        self.nns: list[float] = []
+        self.errors = 0
+
+    def __call__(self, row: dict) -> None:
+        if row.get("status") != "ok":
+            self.errors += 1
+        elif row.get("nns") is not None:
+            self.nns.append(float(row["nns"]))
+        post = {"errors": self.errors}
+        if self.nns:
+            post["NNS"] = f"{sum(self.nns) / len(self.nns):.2f}"
+        self.bar.set_postfix(post, refresh=False)
+        self.bar.update(1)
+
+    def close(self) -> None:
+        self.bar.close()
+
+
+def run_campaign(req: RunRequest) -> int:
+    """Run (or resume) the request's campaign in its DIR; returns the exit code."""
+    from campaigns.jobs import plan_jobs
+    from campaigns.ray_executor import RayUnavailable, check_address
+    from campaigns.runner import RunOptions
+    from campaigns.store import ResultsStore, StoreMismatch, check_identity, read_meta
+
+    campaign = load_request_campaign(req)
+    if req.workers is not None and req.workers < 0:
+        raise BadInput(f"--workers must be >= 0 (got {req.workers})")
+    if req.torch_threads < 1:
+        raise BadInput(f"--torch-threads must be >= 1 (got {req.torch_threads})")
+    out = Path(req.out)
+    if out.exists() and not out.is_dir():
+        raise BadInput(f"--out {out} exists and is not a directory")
+
+    jobs = plan_jobs(campaign)
+    identity = campaign_identity(campaign)
+    try:
+        # Check a resumed DIR before creating anything in it.
+        if (out / "results.sqlite").exists():
+            check_identity(out, read_meta(out), identity)
+    except StoreMismatch as exc:
+        raise BadInput(str(exc)) from None
+    hooks_factory = None
+    if req.rerun:
+        from campaigns.recording import RerunRecorderFactory
+        hooks_factory = RerunRecorderFactory(os.path.abspath(req.out))
+    if req.ray is not None:
+        try:
+            # An unreachable cluster is bad input: found before DIR gets a results.sqlite.
+            check_address(req.ray)
+        except RayUnavailable as exc:
+            raise BadInput(f"--ray: {exc}") from None
+
+    store = ResultsStore(out)
+    try:
+        store.bind(identity)
+    except StoreMismatch as exc:
+        raise BadInput(str(exc)) from None
+    with store:
+        # --runs may grow a resumed campaign: the summary's "complete" counts the largest plan.
+        expected = max(len(jobs), int(store.meta().get("expected_runs", 0)))
+        store.set_meta("expected_runs", str(expected))
+        pending = store.pending(jobs, retry_errors=req.retry_errors)
+        options = RunOptions(hooks_factory=hooks_factory, torch_threads=req.torch_threads)
+        workers = req.workers if req.workers is not None else min(os.cpu_count() or 1, max(1, len(pending)))
+        print(f"[campaign] {campaign.name}: {len(jobs)} runs, {len(jobs) - len(pending)} already done, "
+              f"{len(pending)} to run on {'ray' if req.ray is not None else f'{workers} worker(s)'}; planner "
+              f"{campaign.planner.name}, controller {campaign.controller.name} -> {out}",
+              file=sys.stderr, flush=True)
+        start = time.perf_counter()
+        progress = _Progress(len(jobs), len(jobs) - len(pending))
+        try:
+            if req.ray is not None:
+                from campaigns.ray_executor import run_ray
+                run_ray(pending, campaign, options, store, None if req.ray == "auto" else req.ray,
+                        on_row=progress)
+            else:
+                from campaigns.executors import run_local
+                run_local(pending, campaign, options, store, workers=workers, on_row=progress)
+        except RayUnavailable as exc:
+            raise BadInput(f"--ray: {exc}") from None
+        finally:
+            progress.close()
+        print(f"[campaign] {len(pending)} runs in {time.perf_counter() - start:.1f} s", file=sys.stderr)
+    return _finish(out, req.no_report)
+
+
+def _finish(out: Path, no_report: bool) -> int:
+    """The report (unless no_report) and the exit code from the DIR's rows."""
+    if no_report:
+        from campaigns.metrics import aggregate
+        from campaigns.store import read_rows
+        agg = aggregate(read_rows(out))
+        errors, complete = agg["errors"], agg["errors"] == 0
+    else:
+        from campaigns.report import write_report
+        summary = write_report(out)
+        errors, complete = summary["errors"], summary["complete"]
+        print(f"[campaign] NNS {summary['nns']}, collision rate {summary['collision_rate']}, progress "
+              f"{summary['progress']}; report: {out / 'report.md'}", file=sys.stderr)
+    if errors or not complete:
+        print(f"[campaign] INCOMPLETE: {errors} run(s) failed; see {out / 'report.md'} "
+              f"(re-run with --retry-errors)", file=sys.stderr)
+        return EXIT_RUN_ERRORS
+    return EXIT_OK
