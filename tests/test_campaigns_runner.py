@@ -72,6 +72,7 @@ def test_a_nan_plan_is_an_error_row_not_a_crash(head_on, monkeypatch):
             return Plan(trajectory=np.full((6, 2), np.nan))
 
     monkeypatch.setattr("campaigns.runner.build_planner", lambda spec: NaNPlanner())
+    monkeypatch.setattr("campaigns.runner._WORKER_PLANNER", {})   # not kept for later tests' workers
     c = head_on.with_overrides(planner="expert")
     row = execute_run(c, plan_jobs(c)[0], RunOptions(keep_trajectory=False))
     assert row["status"] == "error"
