@@ -19,7 +19,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("bridgead", "worlds", "controllers", "campaigns")
 # numpy-only modules any layer may import
-CONTRACT_MODULES = ("bridgead.interface", "controllers.interface")
+CONTRACT_MODULES = ("bridgead.interface", "bridgead.planar", "controllers.interface")
 ALLOWED = {  # package -> the other packages it may import (beyond contract modules)
     "bridgead": set(),
     "worlds": set(),
