@@ -39,6 +39,7 @@ class RunRequest:
     rerun: bool = False                # one .rrd recording per run under DIR/rerun/
     retry_errors: bool = False
     no_report: bool = False
+    allow_incomplete: bool = False     # partial figures for a result with errors (metrics.aggregate)
 
 
 def load_request_campaign(req: RunRequest) -> Campaign:
@@ -68,24 +69,25 @@ def campaign_identity(campaign: Campaign) -> dict[str, str]:
 
 
 class _Progress:
-    """runs done / total, ETA and the running NNS on stderr."""
+    """runs done / total, ETA and the running scores on stderr: metrics.aggregate over the
+    finished runs (partial figures), the same figures summary.json gives at the end."""
 
-    def __init__(self, total: int, already: int):
+    def __init__(self, total: int, done_rows: list[dict]):
         from tqdm import tqdm
         # Redrawn often on a terminal, every 10 s into a log file.
-        self.bar = tqdm(total=total, initial=already, file=sys.stderr, unit="run", dynamic_ncols=True,
-                        desc="campaign", smoothing=0.1, mininterval=0.5 if sys.stderr.isatty() else 10.0)
-        self.nns: list[float] = []
-        self.errors = 0
+        self.bar = tqdm(total=total, initial=len(done_rows), file=sys.stderr, unit="run",
+                        dynamic_ncols=True, desc="campaign", smoothing=0.1,
+                        mininterval=0.5 if sys.stderr.isatty() else 10.0)
+        self.rows = list(done_rows)
 
     def __call__(self, row: dict) -> None:
-        if row.get("status") != "ok":
-            self.errors += 1
-        elif row.get("nns") is not None:
-            self.nns.append(float(row["nns"]))
-        post = {"errors": self.errors}
-        if self.nns:
-            post["NNS"] = f"{sum(self.nns) / len(self.nns):.2f}"
+        from campaigns.metrics import aggregate
+        self.rows.append(row)
+        agg = aggregate(self.rows, allow_incomplete=True)
+        post = {"errors": agg["errors"]}
+        for key, label in (("nns", "NNS"), ("nns_vru", "vru"), ("nns_all", "all")):
+            if agg[key] is not None:
+                post[label] = f"{agg[key]:.2f}"
         self.bar.set_postfix(post, refresh=False)
         self.bar.update(1)
 
@@ -145,7 +147,10 @@ def run_campaign(req: RunRequest) -> int:
               f"{campaign.planner.name}, controller {campaign.controller.name} -> {out}",
               file=sys.stderr, flush=True)
         start = time.perf_counter()
-        progress = _Progress(len(jobs), len(jobs) - len(pending))
+        # the rows kept from an earlier invocation count in the running scores
+        to_run = {(j.scenario_id, j.run_index) for j in pending}
+        kept = [r for r in store.rows() if (r["scenario_id"], r["run_index"]) not in to_run]
+        progress = _Progress(len(jobs), kept)
         try:
             if req.ray is not None:
                 from campaigns.ray_executor import run_ray
@@ -159,22 +164,23 @@ def run_campaign(req: RunRequest) -> int:
         finally:
             progress.close()
         print(f"[campaign] {len(pending)} runs in {time.perf_counter() - start:.1f} s", file=sys.stderr)
-    return _finish(out, req.no_report)
+    return _finish(out, req.no_report, req.allow_incomplete)
 
 
-def _finish(out: Path, no_report: bool) -> int:
+def _finish(out: Path, no_report: bool, allow_incomplete: bool) -> int:
     """The report (unless no_report) and the exit code from the DIR's rows."""
     if no_report:
         from campaigns.metrics import aggregate
-        from campaigns.store import read_rows
-        agg = aggregate(read_rows(out))
-        errors, complete = agg["errors"], agg["errors"] == 0
+        from campaigns.store import read_meta, read_rows
+        agg = aggregate(read_rows(out), int(read_meta(out).get("expected_runs", 0)))
+        errors, complete = agg["errors"], agg["complete"]
     else:
         from campaigns.report import write_report
-        summary = write_report(out)
+        summary = write_report(out, allow_incomplete)
         errors, complete = summary["errors"], summary["complete"]
-        print(f"[campaign] NNS {summary['nns']}, collision rate {summary['collision_rate']}, progress "
-              f"{summary['progress']}; report: {out / 'report.md'}", file=sys.stderr)
+        print(f"[campaign] NNS {summary['nns']} (NeuroNCAP: stationary, frontal, side), vru "
+              f"{summary['nns_vru']}, all {summary['nns_all']}; collision rate {summary['collision_rate']}, "
+              f"progress {summary['progress']}; report: {out / 'report.md'}", file=sys.stderr)
     if errors or not complete:
         print(f"[campaign] INCOMPLETE: {errors} run(s) failed; see {out / 'report.md'} "
               f"(re-run with --retry-errors)", file=sys.stderr)

@@ -162,3 +162,29 @@ def test_two_workers_killed_worker_and_killed_campaign_give_the_one_worker_rows(
     # The per-run figures do not depend on what was killed when.
     assert [r for r in _figures(out) if r["run_index"] == 0] == reference
     assert _figures(out2) == reference
+
+
+def test_report_of_an_incomplete_result_has_null_scores_unless_allowed(tmp_path):
+    from campaigns.cli.main import main
+    from campaigns.store import ResultsStore
+
+    out = tmp_path / "partial"
+    with ResultsStore(out) as store:
+        store.bind({"campaign_sha256": "h", "campaign": "t", "planner": "expert", "controller": "mpc",
+                    "safety": "none"})
+        store.set_meta("expected_runs", "3")
+        outcomes = [("ok", False, 5.0), ("ok", True, 2.0), ("error", None, None)]
+        for i, (status, collided, nns) in enumerate(outcomes):
+            store.record({"scenario_id": "s", "type": "frontal", "run_index": i, "seed": i, "status": status,
+                          "collided": collided, "nns": nns, "progress": 1.0 if status == "ok" else None,
+                          "error": "boom" if status == "error" else None})
+    assert main(["report", str(out), "--out", str(tmp_path / "r.md")]) == 0
+    from campaigns.report import summarize
+    from campaigns.store import read_meta
+    strict = summarize(read_rows(out), read_meta(out))
+    assert not strict["complete"] and strict["nns"] is None and strict["collision_rate"] is None
+    assert "–" in (tmp_path / "r.md").read_text()
+    assert main(["report", str(out), "--out", str(tmp_path / "p.md"), "--allow-incomplete"]) == 0
+    partial = summarize(read_rows(out), read_meta(out), allow_incomplete=True)
+    assert partial["nns"] == pytest.approx((5.0 + 2.0 + 0.0) / 3)       # the error scores 0
+    assert partial["partial_figures"]

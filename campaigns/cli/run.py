@@ -33,6 +33,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="write one rerun .rrd recording per run to DIR/rerun/")
     parser.add_argument("--retry-errors", action="store_true", help="run again the runs recorded as errors")
     parser.add_argument("--no-report", action="store_true", help="do not write summary.json / report.md")
+    parser.add_argument("--allow-incomplete", action="store_true",
+                        help="give partial figures for a result with failed runs (each counts as a "
+                             "collision scoring 0); without it such a result's scores are null")
 
 
 def main(args: argparse.Namespace) -> int:
@@ -41,7 +44,8 @@ def main(args: argparse.Namespace) -> int:
     request = RunRequest(campaign=args.campaign, out=args.out, planner=args.planner,
                          controller=args.controller, runs=args.runs, safety=args.safety,
                          workers=args.workers, torch_threads=args.torch_threads, ray=args.ray,
-                         rerun=args.rerun, retry_errors=args.retry_errors, no_report=args.no_report)
+                         rerun=args.rerun, retry_errors=args.retry_errors, no_report=args.no_report,
+                         allow_incomplete=args.allow_incomplete)
     try:
         return run_campaign(request)
     except BadInput as exc:
