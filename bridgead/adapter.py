@@ -1,8 +1,10 @@
 """BridgeADPlanner: the BridgeAD model behind the `Planner` protocol (bridgead/interface.py).
 
 It resizes the six images to the configuration's input size (scaling K to match), feeds
-ego status and the command, keeps the model's memory queue and instance bank across the
-frames of one run, clears them on reset(), and returns the plan with its aux outputs.
+ego status and the command, runs the model and then the plan-refinement heads the run
+chooses (bridgead.heads), keeps the model's memory queue and instance bank and the heads'
+last frame across the frames of one run, clears them on reset(), and returns the plan with
+its aux outputs.
 """
 
 from __future__ import annotations
@@ -15,10 +17,10 @@ import torch.nn.functional as F
 
 from bridgead.interface import ACTOR_CLASSES, CAMERA_NAMES, MAP_CLASSES, Observation, Plan, PlanAux
 from bridgead.model import geometry as geo
+from bridgead.heads.config import HeadsChoice, check_choice
+from bridgead.heads.loading import ModelWithHeads, load_model_with_heads
 from bridgead.model.bridgead import BridgeAD
-from bridgead.model.checkpoint import load_checkpoint
 from bridgead.model.config import VARIANT_FIELDS, BridgeADConfig, apply_ablation, get_config
-from bridgead.model.swerve import set_keep_margin
 
 DEFAULT_CHECKPOINT = Path(__file__).resolve().parent / "checkpoints" / "bridgead_cpu.pt"
 
@@ -32,8 +34,11 @@ class BridgeADPlanner:
     checkpoint None loads the shipped default (bridgead/checkpoints/bridgead_cpu.pt) for
     the cpu configuration; without one it raises unless allow_random_init=True (tests).
     Aux outputs keep boxes and map elements whose score is at least `score_threshold`.
-    `swerve_keep_margin` (None: the checkpoint's) overrides the swerve head's
-    plan_swerve_keep_margin; ValueError for a checkpoint without a swerve head.
+    `heads`: the plan-refinement heads that run (bridgead.heads): "all" (what the checkpoint
+    has), "none" (the paper's model: the chosen planning mode) or a list of "speed", "gate",
+    "swerve"; ValueError for an unknown name or a head the checkpoint lacks.
+    `swerve_keep_margin` (None: the checkpoint's) is the swerve head's run-time threshold;
+    ValueError where no swerve head runs.
     """
 
     name = "bridgead"
@@ -42,7 +47,8 @@ class BridgeADPlanner:
     def __init__(self, checkpoint: str | Path | None = None, config: str | BridgeADConfig | None = "cpu",
                  device: str = "cpu", num_threads: int = 1, allow_random_init: bool = False,
                  ablation: str | None = None, score_threshold: float = 0.3, seed: int = 0,
-                 swerve_keep_margin: float | None = None) -> None:
+                 swerve_keep_margin: float | None = None, heads: HeadsChoice = "all") -> None:
+        check_choice(heads)              # a bad choice is refused before anything loads
         if num_threads < 1:
             raise ValueError(f"num_threads must be >= 1, got {num_threads}")
         if str(device).startswith("cuda") and not torch.cuda.is_available():
@@ -63,21 +69,22 @@ class BridgeADPlanner:
             # the planning options of VARIANT_FIELDS; the checkpoint's own are used); sizes and
             # everything else must match.
             ignore = VARIANT_FIELDS if isinstance(config, str) and ablation is None else frozenset()
-            self.model, self.metadata = load_checkpoint(checkpoint, cfg, self.device, ignore)
+            self.model, self.metadata = load_model_with_heads(checkpoint, cfg, self.device, ignore, heads,
+                                                              swerve_keep_margin)
             self.checkpoint = Path(checkpoint)
         elif allow_random_init:
             if cfg is None:
                 raise ValueError("config=None needs a checkpoint to take the configuration from")
+            if heads not in ("all", "none") or swerve_keep_margin is not None:
+                raise ValueError("an untrained model has no heads: heads and swerve_keep_margin need a checkpoint")
             torch.manual_seed(seed)
-            self.model = BridgeAD(cfg).to(self.device).eval()
+            self.model = ModelWithHeads(BridgeAD(cfg).to(self.device).eval()).eval()
             self.metadata = {"random_init": True, "seed": seed}
             self.checkpoint = None
         else:
             raise ValueError(f"no BridgeAD checkpoint given and no shipped default at {DEFAULT_CHECKPOINT}; "
                              "pass checkpoint=PATH (train one with the training command), or "
                              "allow_random_init=True to plan with untrained weights on purpose")
-        if swerve_keep_margin is not None:
-            set_keep_margin(self.model, swerve_keep_margin, str(self.checkpoint or "the untrained model"))
         self.config: BridgeADConfig = self.model.config
 
     def reset(self) -> None:

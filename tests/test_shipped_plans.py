@@ -72,3 +72,39 @@ def test_shipped_checkpoint_plans_are_unchanged(recorded) -> None:
             np.testing.assert_array_equal(plan.aux.boxes, data[p + "boxes"][keep, :7].astype(np.float64))
             swerved += float(data[p + "plan_lateral_offset"]) != 0.0
     assert swerved >= 1, "the recording should exercise the swerve head"
+
+
+def test_without_heads_the_plan_is_the_recorded_chosen_mode(recorded) -> None:
+    """heads="none" is the paper's model: its plan is the chosen mode before the heads."""
+    from bridgead.adapter import BridgeADPlanner
+
+    data, runs = recorded
+    plans = _drive(BridgeADPlanner(heads="none"), runs)
+    for s, run in enumerate(plans):
+        for f, plan in enumerate(run):
+            p = f"s{s}_f{f}_out_"
+            np.testing.assert_array_equal(plan.trajectory, data[p + "plan_path"].astype(np.float64),
+                                          err_msg=f"scene {s} frame {f}: plan without heads")
+            np.testing.assert_array_equal(plan.aux.plan_modes, data[p + "plan_modes"].astype(np.float64))
+            assert plan.aux.chosen_mode == int(data[p + "plan_mode_index"])
+
+
+def test_speed_and_gate_heads_alone_time_the_chosen_mode(recorded) -> None:
+    """heads=["speed", "gate"]: no swerve, so the plan lies on the chosen mode's path (extended)."""
+    from bridgead.adapter import BridgeADPlanner
+
+    data, runs = recorded
+    planner = BridgeADPlanner(heads=["speed", "gate"])
+    assert planner.model.heads.swerve is None and planner.model.heads.gate is not None
+    plans = _drive(planner, runs[:1])
+    for f, plan in enumerate(plans[0]):
+        assert np.isfinite(plan.trajectory).all()
+        mode = data[f"s0_f{f}_out_plan_path"]
+        # every waypoint on the mode's polyline from the ego or its straight extension: its lateral
+        # distance to the nearest segment is ~0
+        line = np.vstack([[0.0, 0.0], mode, mode[-1] + 60.0 * (mode[-1] - mode[-2]) /
+                          max(np.linalg.norm(mode[-1] - mode[-2]), 1e-6)])
+        for point in plan.trajectory:
+            a, b = line[:-1], line[1:]
+            t = np.clip(((point - a) * (b - a)).sum(-1) / np.maximum(((b - a) ** 2).sum(-1), 1e-12), 0, 1)
+            assert np.min(np.linalg.norm(a + t[:, None] * (b - a) - point, axis=-1)) < 1e-3

@@ -17,24 +17,14 @@ from torch import nn
 from bridgead.interface import PLAN_DT
 from bridgead.model import geometry as geo
 from bridgead.model.backbone import ImageEncoder, load_torchvision_resnet
-from bridgead.model.clearance import ClearanceBrake, ClearanceScore, mode_occupancy
 from bridgead.model.config import BridgeADConfig
 from bridgead.model.detection import DetectionDecoder
-from bridgead.model.displacement import DisplacementTracker
 from bridgead.model.instance_bank import InstanceBank
 from bridgead.model.layers import mlp
 from bridgead.model.losses import BridgeADLoss
 from bridgead.model.mapping import MapDecoder
 from bridgead.model.memory import MemoryQueue
 from bridgead.model.motion_planning import AgentInteraction, Mot2DetFusion, MotionModule, PlanningModule
-from bridgead.model.speed_profile import (
-    BlockingGateHead,
-    ClearanceLimitHead,
-    SpeedProfileHead,
-    drive_along,
-    head_inputs,
-)
-from bridgead.model.swerve import SwerveHead, map_inputs
 
 # Rough scales of speed (m/s), yaw rate (rad/s), accelerations (m/s^2) so the ego MLP sees O(1) inputs.
 EGO_STATUS_SCALE = (10.0, 0.5, 3.0, 3.0)
@@ -94,17 +84,6 @@ class BridgeAD(nn.Module):
                                          for _ in range(config.num_interaction_layers))
         self.motion = MotionModule(config)
         self.planning = PlanningModule(config)
-        self.brake = ClearanceBrake(config.t_plan, config.embed_dims) if config.plan_clearance_brake else None
-        self.clearance = (ClearanceScore(config.t_plan, config.embed_dims) if config.plan_clearance_score
-                          else None)
-        head_args = (config.t_plan, config.num_classes, config.num_commands, config.embed_dims,
-                     config.plan_head_track_velocity)
-        self.speed_profile = SpeedProfileHead(*head_args) if config.plan_speed_head else None
-        second = BlockingGateHead if config.plan_limit_gate else ClearanceLimitHead
-        self.speed_profile_capped = second(*head_args) if config.plan_speed_capped_head else None
-        self.displacement = DisplacementTracker() if config.plan_head_track_velocity else None
-        self.swerve = (SwerveHead(*head_args, keep_margin=config.plan_swerve_keep_margin)
-                       if config.plan_swerve_head else None)
         cached = min(config.t_mot, config.t_m2m + config.memory_frames)
         self.memory = MemoryQueue(config.memory_frames, cached, config.t_plan)
         self.criterion = BridgeADLoss(config)
@@ -116,8 +95,6 @@ class BridgeAD(nn.Module):
             mask = torch.as_tensor(mask, dtype=torch.bool).reshape(-1)
         self.instance_bank.reset(mask)
         self.memory.reset(mask)
-        if self.displacement is not None:
-            self.displacement.reset(mask)
 
     def detach_memory(self) -> None:
         """The memory queue and instance bank store detached tensors already; kept for trainers."""
@@ -188,40 +165,12 @@ class BridgeAD(nn.Module):
         self.memory.push(motion_q, motion_scores, track_ids, plan_q)
         if cfg.plan_cruise_prior:
             plan_modes = plan_modes + cruise_prior(ego_status.to(dev).float()[:, 0], cfg.t_plan)[:, None]
-        # this testbed's clearance-aware planning options (bridgead.model.clearance)
-        def occupancy() -> torch.Tensor:
-            return mode_occupancy(plan_modes, anchor[..., geo.X:geo.Y + 1], motion_offsets, motion_scores,
-                                  confidence.values, agent_valid)
-        if self.brake is not None:
-            plan_modes = self.brake(plan_modes, occupancy(), ego_status.to(dev).float()[:, 0])
-        if self.clearance is not None:
-            plan_scores = plan_scores + self.clearance(occupancy())
-
         # command-based selection among the planning modes
         group = command[:, None] * cfg.plan_modes + torch.arange(cfg.plan_modes, device=dev)   # (B, modes)
         best = plan_scores.gather(1, group).argmax(dim=1)
         mode_index = group.gather(1, best[:, None]).squeeze(1)                           # (B,)
         plan = plan_modes[torch.arange(b, device=dev), mode_index]                       # (B, T_plan, 2)
         boxes = geo.decode_boxes(anchor)                                                 # (B, N, 9)
-        path, progress, progress_expert, limit, lateral = plan, None, None, None, None
-        if self.speed_profile is not None:
-            # this testbed's learned speed profile along the chosen path (bridgead.model.speed_profile)
-            inputs = head_inputs(path, ego_status.to(dev).float()[:, 0], command, boxes,
-                                 motion_offsets, motion_scores, confidence.values, confidence.indices,
-                                 agent_valid)
-            if self.displacement is not None:
-                # the agents' velocities from their displacement since the last frame (displacement.py)
-                inputs["agent_track_velocity"], inputs["agent_tracked"] = self.displacement(
-                    inputs["agent_xy"], inputs["agent_velocity"], ego2world, timestamp)
-            if self.swerve is not None:
-                # the swerve head's sideways shift of the path, which the heads then time (swerve.py)
-                inputs["path"], lateral = self.swerve(**inputs, **map_inputs(map_outputs))
-            progress = progress_expert = self.speed_profile(**inputs)
-            if self.speed_profile_capped is not None:
-                # the limit (or gate) head's limit from the agents (both are non-decreasing)
-                limit = self.speed_profile_capped(**inputs)
-                progress = torch.minimum(progress_expert, limit)
-            plan = drive_along(inputs["path"], progress)
         return {
             "det": det_outputs,                        # per layer: anchor (B, N, 11), cls (B, N, classes)
             "boxes": boxes,                            # (B, N, 9) x y z l w h yaw vx vy
@@ -235,12 +184,8 @@ class BridgeAD(nn.Module):
             "plan_modes": plan_modes,                  # (B, Mp, T_plan, 2), mode = command * plan_modes + j
             "plan_scores": plan_scores,                # (B, Mp) logits
             "plan_mode_index": mode_index,             # (B,)
-            "plan": plan,                              # (B, T_plan, 2) ego frame, 0.5 s steps
-            "plan_path": path,                         # (B, T_plan, 2) the chosen mode, before the speed head
-            "plan_progress": progress,                 # (B, T_plan) m, what the plan drives; None: no head
-            "plan_progress_expert": progress_expert,   # (B, T_plan) m, the speed head's; None: no head
-            "plan_progress_limit": limit,              # (B, T_plan) m, the limit/gate head's (+inf: none)
-            "plan_lateral_offset": lateral,            # (B,) m left, the swerve head's shift; None: no head
+            "plan": plan,                              # (B, T_plan, 2) ego frame, 0.5 s steps: the chosen mode
+            "agent_valid": agent_valid,                # (B, N) bool, the agents the ego attends to; None: all
             "command": command,                        # (B,)
             "motion_queries": motion_q,                # (B, N, M, T_mot, C)
             "plan_queries": plan_q,                    # (B, Mp, T_plan, C)

@@ -27,7 +27,6 @@ class LossWeights:
     mot_cls: float = 0.1
     plan_reg: float = 1.0
     plan_cls: float = 0.5
-    plan_speed: float = 1.0      # this testbed's speed-profile head (plan_speed_head), not the paper's
 
 
 @dataclass(frozen=True)
@@ -50,46 +49,6 @@ class BridgeADConfig:
     # motion planning; with few queries, mostly background, this keeps the ego's attention
     # on what was detected.
     agent_topk: int = 0
-    # How the planning mode scores are trained. "focal": sigmoid focal loss with the
-    # winner-takes-all mode as the only positive (SparseDrive's, which BridgeAD keeps).
-    # "soft": softmax cross-entropy against softmax(-error / plan_score_temperature) over
-    # the command's modes, error = mean waypoint distance (m) to the expert's plan: an
-    # imitation target over candidate trajectories as in VADv2 (Jiang et al. 2024) and
-    # Hydra-MDP (Li et al. 2024); near-identical modes share the target instead of all
-    # but one being pushed down as negatives. This testbed's choice, not the paper's.
-    plan_score_loss: str = "focal"
-    plan_score_temperature: float = 0.5
-    # Add a learned score term from each planning mode's clearance to the detected agents'
-    # predicted motion (bridgead.model.clearance): this testbed's addition, not the paper's.
-    plan_clearance_score: bool = False
-    # Learned braking along each planning mode from its clearance to the detected agents
-    # (bridgead.model.clearance.ClearanceBrake): this testbed's addition, not the paper's.
-    plan_clearance_brake: bool = False
-    # A learned speed profile along the chosen plan from the detected agents in its frame,
-    # trained against the expert's progress in every frame
-    # (bridgead.model.speed_profile.SpeedProfileHead): this testbed's addition, not the paper's.
-    plan_speed_head: bool = False
-    # The limit head beside it: per detected agent, a limit on the distance along the chosen
-    # path, trained against the expert's progress capped where the path is blocked
-    # (bridgead.model.speed_profile.ClearanceLimitHead, bridgead.training.speed_targets); the
-    # plan drives at the lesser of the two. Needs plan_speed_head. This testbed's addition.
-    plan_speed_capped_head: bool = False
-    # Both heads also read each agent's velocity from its displacement since the last frame
-    # (bridgead.model.displacement). Needs plan_speed_head. This testbed's addition.
-    plan_head_track_velocity: bool = False
-    # The second head is the gate head (which detected agent blocks the path; the ego stops
-    # short of it) instead of the limit head (bridgead.model.speed_profile.BlockingGateHead).
-    # Needs plan_speed_capped_head. This testbed's addition.
-    plan_limit_gate: bool = False
-    # The swerve head before them: which sideways shift of the chosen path to drive, from the
-    # detected agents and the predicted road boundaries (bridgead.model.swerve.SwerveHead).
-    # Needs plan_speed_head. This testbed's addition.
-    plan_swerve_head: bool = False
-    # How much higher (logit units) a shifted candidate must score than the mode's own path
-    # before the swerve head takes it (negative: it may score that much lower): a threshold
-    # set after the fit, trading the swerves that avoid a collision against the shifts in
-    # normal driving (docs/training.md).
-    plan_swerve_keep_margin: float = 0.0
     # --- image encoder ---
     backbone_block: str = "bottleneck"       # "basic" (ResNet-18/34 style) or "bottleneck" (ResNet-50 style)
     backbone_layers: tuple[int, ...] = (3, 4, 6, 3)
@@ -152,22 +111,8 @@ class BridgeADConfig:
         problems: list[str] = []
         if not 0 <= self.agent_topk <= self.num_queries:
             problems.append(f"agent_topk {self.agent_topk} is not in 0..num_queries ({self.num_queries})")
-        if self.plan_score_loss not in ("focal", "soft"):
-            problems.append(f"plan_score_loss {self.plan_score_loss!r} is not 'focal' or 'soft'")
-        if not self.plan_score_temperature > 0:
-            problems.append(f"plan_score_temperature {self.plan_score_temperature} must be > 0 (m)")
         if self.plan_cruise_prior and self.ego_status_dim < 1:
             problems.append("plan_cruise_prior needs the speed in ego_status (ego_status_dim >= 1)")
-        if self.plan_speed_capped_head and not self.plan_speed_head:
-            problems.append("plan_speed_capped_head needs plan_speed_head (it is the second of two heads)")
-        if self.plan_limit_gate and not self.plan_speed_capped_head:
-            problems.append("plan_limit_gate needs plan_speed_capped_head (it replaces the limit head)")
-        if self.plan_head_track_velocity and not self.plan_speed_head:
-            problems.append("plan_head_track_velocity needs plan_speed_head (it is a feature of the heads)")
-        if self.plan_swerve_head and not self.plan_speed_head:
-            problems.append("plan_swerve_head needs plan_speed_head (the speed head times the shifted path)")
-        if not math.isfinite(self.plan_swerve_keep_margin):
-            problems.append(f"plan_swerve_keep_margin {self.plan_swerve_keep_margin} must be a finite number")
         if self.backbone_block not in ("basic", "bottleneck"):
             problems.append(f"backbone_block {self.backbone_block!r} is not 'basic' or 'bottleneck'")
         if len(self.backbone_layers) != 4 or len(self.backbone_widths) != 4:
@@ -264,10 +209,7 @@ ABLATIONS: dict[str, dict[str, object]] = {
 # (bridgead.adapter): the ablation switches and this testbed's planning options. They
 # change how the model computes, not its sizes; the checkpoint's own values are used.
 VARIANT_FIELDS = frozenset({field for change in ABLATIONS.values() for field in change}
-                           | {"plan_cruise_prior", "agent_topk", "plan_score_loss", "plan_score_temperature",
-                              "plan_clearance_score", "plan_clearance_brake",
-                              "plan_speed_head", "plan_speed_capped_head", "plan_head_track_velocity",
-                              "plan_limit_gate", "plan_swerve_head", "plan_swerve_keep_margin"})
+                           | {"plan_cruise_prior", "agent_topk"})
 
 
 def get_config(name: str, **overrides: object) -> BridgeADConfig:

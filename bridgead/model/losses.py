@@ -16,7 +16,6 @@ from scipy.optimize import linear_sum_assignment
 
 from bridgead.model import geometry as geo
 from bridgead.model.config import BridgeADConfig
-from bridgead.model.speed_profile import arc_lengths, progress_loss
 
 FOCAL_ALPHA = 0.25
 FOCAL_GAMMA = 2.0
@@ -140,24 +139,17 @@ class BridgeADLoss:
     # --- multi-modal trajectories --------------------------------------------------
     @staticmethod
     def _wta(pred: torch.Tensor, scores: torch.Tensor, target: torch.Tensor, valid: torch.Tensor,
-             weight: torch.Tensor | None = None, soft_temperature: float | None = None
-             ) -> tuple[torch.Tensor, torch.Tensor]:
+             weight: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         """pred (A, M, T, 2), scores (A, M), target (A, T, 2), valid (A, T), optional
         per-trajectory weight (A,) -> summed (weighted) reg, cls. Scores: focal loss on the
-        winner, or with `soft_temperature` (m) softmax cross-entropy against
-        softmax(-mean waypoint distance / temperature)."""
+        winner (SparseDrive's, which BridgeAD keeps)."""
         v = valid[:, None, :, None].to(pred.dtype)
         diff = pred - target[:, None]                                                    # (A, M, T, 2)
         err = (diff.abs() * v).sum(dim=(-1, -2))                                         # (A, M)
         winner = err.detach().argmin(dim=-1)                                             # (A,)
         steps = valid.sum(dim=-1).clamp(min=1).to(pred.dtype)
         reg = err.gather(1, winner[:, None]).squeeze(1) / steps                          # (A,)
-        if soft_temperature is None:
-            cls = focal_loss(scores, F.one_hot(winner, scores.shape[-1]).to(scores.dtype), dim=-1)  # (A,)
-        else:
-            dist = (diff.detach().norm(dim=-1) * v[..., 0]).sum(-1) / steps[:, None]
-            soft = torch.softmax(-dist / soft_temperature, dim=-1)                       # (A, M)
-            cls = -(soft * torch.log_softmax(scores, dim=-1)).sum(dim=-1)                # (A,)
+        cls = focal_loss(scores, F.one_hot(winner, scores.shape[-1]).to(scores.dtype), dim=-1)   # (A,)
         if weight is not None:
             reg, cls = weight * reg, weight * cls
         return reg.sum(), cls.sum()
@@ -173,7 +165,7 @@ class BridgeADLoss:
                 raise ValueError(f"targets[{key!r}] must be a list of {b} items (one per stream)")
         zero = out["plan_modes"].sum() * 0.0
         det_cls, det_reg, map_cls, map_reg = zero, zero, zero, zero
-        mot_reg, mot_cls, plan_reg, plan_cls, plan_speed = zero, zero, zero, zero, zero
+        mot_reg, mot_cls, plan_reg, plan_cls = zero, zero, zero, zero
         last_match: list[tuple[torch.Tensor, torch.Tensor]] = []
         for i in range(b):
             gt_cls = torch.as_tensor(targets["gt_classes"][i], dtype=torch.long, device=dev).reshape(-1)
@@ -207,8 +199,6 @@ class BridgeADLoss:
         if stage == 2:
             mot_reg, mot_cls = self._motion(out, targets, last_match, dev)
             plan_reg, plan_cls = self._plan(out, targets, dev)
-            if out.get("plan_progress") is not None:
-                plan_speed = self._plan_speed(out, targets, dev)
         w = self.w
         losses = {
             "det_cls": det_cls, "det_reg": det_reg, "map_cls": map_cls, "map_reg": map_reg,
@@ -216,10 +206,8 @@ class BridgeADLoss:
             "det": w.det_cls * det_cls + w.det_reg * det_reg,
             "map": w.map_cls * map_cls + w.map_reg * map_reg,
             "motion": w.mot_cls * mot_cls + w.mot_reg * mot_reg,
-            "plan": w.plan_cls * plan_cls + w.plan_reg * plan_reg + w.plan_speed * plan_speed,
+            "plan": w.plan_cls * plan_cls + w.plan_reg * plan_reg,
         }
-        if out.get("plan_progress") is not None:
-            losses["plan_speed"] = plan_speed
         losses["total"] = losses["det"] + losses["map"] + losses["motion"] + losses["plan"]
         return losses
 
@@ -260,15 +248,6 @@ class BridgeADLoss:
                  else torch.as_tensor(valid, dtype=torch.bool, device=dev).reshape(b, t))
         return target, valid
 
-    def _plan_speed(self, out: dict, targets: dict, dev: torch.device) -> torch.Tensor:
-        """The speed head's loss (speed_profile.progress_loss), hard-example weights as for planning."""
-        progress = out["plan_progress_expert"]                                           # (B, T)
-        target, valid = self._ego_future(targets, *progress.shape, dev)
-        weight = targets.get("plan_weight")
-        if weight is not None:
-            weight = torch.as_tensor(weight, dtype=progress.dtype, device=dev)
-        return progress_loss(progress, arc_lengths(target), valid, weight)
-
     def _plan(self, out: dict, targets: dict, dev: torch.device) -> tuple[torch.Tensor, ...]:
         if "ego_future" not in targets:
             raise ValueError("stage 2 needs targets['ego_future'] and targets['ego_future_valid']")
@@ -289,7 +268,6 @@ class BridgeADLoss:
             weight = torch.as_tensor(weight, dtype=pred.dtype, device=dev).reshape(b)[keep]
             if not bool(torch.isfinite(weight).all()) or bool((weight <= 0).any()):
                 raise ValueError("targets['plan_weight'] must be finite and positive")
-        temperature = self.config.plan_score_temperature if self.config.plan_score_loss == "soft" else None
-        reg, cls = self._wta(pred[keep], scores[keep], target[keep], valid[keep], weight, temperature)
+        reg, cls = self._wta(pred[keep], scores[keep], target[keep], valid[keep], weight)
         n = float(weight.sum()) if weight is not None else int(keep.sum())
         return reg / n, cls / n

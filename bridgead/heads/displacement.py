@@ -1,4 +1,4 @@
-"""Agent velocities from their displacement between frames: the heads' second velocity reading.
+"""Displacement velocities: each agent's velocity from its displacement between frames, the heads' second velocity reading.
 
 Why: the box velocity is regressed from one frame's features, and for a car driving
 head-on at the ego in its own lane the `cpu` model often reads it backwards (a probe of
@@ -11,7 +11,7 @@ ego's top-k agents now is matched to the nearest top-k agent of the previous fra
 into the current ego frame by the ego's motion) within GATE_M, and its velocity is the
 displacement over the time between the frames. Unmatched agents (first frame of a stream,
 nothing near) keep their box velocity and are flagged. This testbed's addition, not the
-paper's (BridgeADConfig.plan_head_track_velocity); the same function derives the feature
+paper's (HeadsConfig.track_velocity); the same function derives the feature
 from cached head inputs for training (bridgead.training.speed_head).
 
 Shapes: B streams, K agents now, J agents in the previous frame.
