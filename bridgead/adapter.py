@@ -15,10 +15,10 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from bridgead.interface import ACTOR_CLASSES, CAMERA_NAMES, MAP_CLASSES, Observation, Plan, PlanAux
-from bridgead.model import geometry as geo
 from bridgead.heads.config import HeadsChoice, check_choice
 from bridgead.heads.loading import ModelWithHeads, load_model_with_heads
+from bridgead.interface import ACTOR_CLASSES, CAMERA_NAMES, MAP_CLASSES, Observation, Plan, PlanAux
+from bridgead.model import geometry as geo
 from bridgead.model.bridgead import BridgeAD
 from bridgead.model.config import VARIANT_FIELDS, BridgeADConfig, apply_ablation, get_config
 
@@ -76,7 +76,8 @@ class BridgeADPlanner:
             if cfg is None:
                 raise ValueError("config=None needs a checkpoint to take the configuration from")
             if heads not in ("all", "none") or swerve_keep_margin is not None:
-                raise ValueError("an untrained model has no heads: heads and swerve_keep_margin need a checkpoint")
+                raise ValueError("an untrained model has no heads: heads and swerve_keep_margin "
+                                 "need a checkpoint")
             torch.manual_seed(seed)
             self.model = ModelWithHeads(BridgeAD(cfg).to(self.device).eval()).eval()
             self.metadata = {"random_init": True, "seed": seed}

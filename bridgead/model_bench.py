@@ -52,21 +52,24 @@ def _inputs(config, frame: int, device):
 def measure(config_name: str, device: str, threads: int, frames: int, warmup: int,
             speed_head: bool = False) -> dict:
     """Run in the subprocess: latency (ms) of `frames` warm frames, parameters, peak memory
-    (speed_head: with the swerve head, the speed-profile head and the gate head reading
-    displacement velocities, as the shipped checkpoint has them)."""
+    (speed_head: with the heads stage after the model: the swerve, speed and gate heads
+    reading displacement velocities, as the shipped checkpoint has them)."""
     import resource
 
     import torch
 
+    from bridgead.heads.config import HeadsConfig
+    from bridgead.heads.loading import ModelWithHeads
+    from bridgead.heads.stage import PlanHeads
     from bridgead.model.bridgead import BridgeAD
     from bridgead.model.config import get_config
 
     torch.set_num_threads(threads)
     torch.manual_seed(0)
-    config = get_config(config_name, plan_speed_head=speed_head, plan_speed_capped_head=speed_head,
-                        plan_limit_gate=speed_head, plan_head_track_velocity=speed_head,
-                        plan_swerve_head=speed_head)
-    model = BridgeAD(config).to(device).eval()
+    config = get_config(config_name)
+    heads = (PlanHeads(HeadsConfig(speed=True, gate=True, swerve=True, track_velocity=True,
+                                   hidden=config.embed_dims), config) if speed_head else None)
+    model = ModelWithHeads(BridgeAD(config), heads).to(device).eval()
     cuda = device.startswith("cuda")
     times, cpu_times = [], []
     with torch.inference_mode():
@@ -85,7 +88,7 @@ def measure(config_name: str, device: str, threads: int, frames: int, warmup: in
         "ms_p50": statistics.median(times), "ms_min": min(times), "ms_max": max(times), "frames": frames,
         # CPU time the process used per frame: with one thread, a load-independent cost figure
         "cpu_ms_p50": statistics.median(cpu_times),
-        "params": model.num_parameters(),
+        "params": sum(p.numel() for p in model.parameters()),
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
         "state_dict_mb": sum(t.numel() * t.element_size() for t in model.state_dict().values()) / 2 ** 20,
     }

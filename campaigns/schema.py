@@ -38,6 +38,9 @@ class PlannerSpec(_Strict):
     device: str | None = None              # bridgead: "cpu" | "cuda"
     # bridgead: overrides the checkpoint's plan_swerve_keep_margin (logit units; docs/training.md)
     swerve_keep_margin: float | None = Field(default=None, allow_inf_nan=False)
+    # bridgead: the plan-refinement heads that run (bridgead.heads): all (the checkpoint's),
+    # none (the paper's model) or a list of speed, gate, swerve
+    heads: Literal["all", "none"] | list[str] | None = None
     urls: list[str] | None = None          # http: model node URLs
     timeout_s: float | None = Field(default=None, gt=0)   # http: per-request timeout
     lease_wait_s: float | None = Field(default=None, ge=0)  # http: wait while every node is busy
@@ -49,6 +52,20 @@ class PlannerSpec(_Strict):
         if v not in PLANNER_NAMES:
             raise ValueError(f"unknown planner {v!r}; known: {', '.join(PLANNER_NAMES)}")
         return v
+
+    @field_validator("heads")
+    @classmethod
+    def _known_heads(cls, v: str | list[str] | None) -> str | list[str] | None:
+        if v is not None:
+            from bridgead.heads.config import check_choice  # numpy-free, torch-free
+            check_choice(v)
+        return v
+
+    @model_validator(mode="after")
+    def _heads_are_bridgead_s(self) -> PlannerSpec:
+        if self.heads is not None and self.name != "bridgead":
+            raise ValueError(f"heads is an option of planner 'bridgead', not {self.name!r}")
+        return self
 
     @model_validator(mode="after")
     def _http_needs_urls(self) -> PlannerSpec:

@@ -1,6 +1,7 @@
 """Open-loop evaluation of a checkpoint on a generated split.
 
-Each scene is played frame by frame through the model, batch 1, its memory queue and
+Each scene is played frame by frame through the model (and the plan-refinement heads the
+run chooses, bridgead.heads), batch 1, its memory queue and
 instance bank reset at the scene's start (as in closed loop), and the outputs are
 scored against the stored ground truth: planning (planning.py), detection
 (detection.py), tracking (tracking.py), motion (motion.py) and map (mapping.py).
@@ -23,6 +24,7 @@ from bridgead.evaluation.mapping import map_metrics
 from bridgead.evaluation.motion import motion_metrics
 from bridgead.evaluation.planning import planning_metrics
 from bridgead.evaluation.tracking import tracking_metrics
+from bridgead.heads.config import HeadsChoice
 
 MOTION_SCORE_THRESHOLD = 0.3     # the adapter's default aux threshold: the agents a planner "sees"
 MAP_MIN_SCORE = 0.05             # (query, class) pairs below this are not map predictions
@@ -59,17 +61,16 @@ def _pred_map(out: dict) -> tuple[list[np.ndarray], np.ndarray, np.ndarray]:
 
 def evaluate(checkpoint: Path, data: Path | tuple[Path, ...], device: str = "cpu",
              max_scenes: int | None = None, progress: bool = True,
-             swerve_keep_margin: float | None = None) -> dict:
+             swerve_keep_margin: float | None = None, heads: HeadsChoice = "all") -> dict:
     """All open-loop metrics of `checkpoint` on the scenes under `data` (one directory, or
-    several taken as one split; with
-    `swerve_keep_margin`, that margin in place of the checkpoint's; model/swerve.py)."""
-    from bridgead.model.checkpoint import load_checkpoint
-    from bridgead.model.swerve import set_keep_margin
+    several taken as one split), with the heads `heads` chooses ("all", "none" or a list;
+    bridgead.heads) and the swerve head's keep margin `swerve_keep_margin` (None: the
+    checkpoint's)."""
+    from bridgead.heads.loading import load_model_with_heads
 
-    model, meta = load_checkpoint(checkpoint, None, device)
-    if swerve_keep_margin is not None:
-        set_keep_margin(model, swerve_keep_margin, str(checkpoint))
+    model, meta = load_model_with_heads(checkpoint, None, device, heads=heads, keep_margin=swerve_keep_margin)
     cfg = model.config
+    swerve = model.heads.swerve if model.heads is not None else None
     dataset = SceneDataset(data)
     n_scenes = len(dataset) if max_scenes is None else min(max_scenes, len(dataset))
     frames_all, plans, modes = [], [], []
@@ -111,7 +112,8 @@ def evaluate(checkpoint: Path, data: Path | tuple[Path, ...], device: str = "cpu
                     "data": str(data) if isinstance(data, (str, Path)) else [str(d) for d in data],
                     "scenes": n_scenes,
                     "frames": len(frames_all), "inference_s": infer_s,
-                    "swerve_keep_margin": cfg.plan_swerve_keep_margin if cfg.plan_swerve_head else None,
+                    "heads": list(model.heads.config.names) if model.heads is not None else [],
+                    "swerve_keep_margin": model.heads.keep_margin if swerve is not None else None,
                     "checkpoint_meta": {k: meta.get(k) for k in ("stage", "step", "steps", "ablations",
                                                                  "partial")}}
     result.update(planning_metrics(frames_all, plans, modes))

@@ -90,6 +90,15 @@ def check_choice(choice: HeadsChoice) -> tuple[str, ...] | str:
     return tuple(n for n in HEAD_NAMES if n in names)
 
 
+def parse_heads_option(text: str) -> HeadsChoice:
+    """A command-line heads option: "all", "none" or a comma-separated list of head names,
+    checked (check_choice)."""
+    text = text.strip()
+    choice = text if text in ("all", "none") else [part.strip() for part in text.split(",") if part.strip()]
+    check_choice(choice)
+    return choice
+
+
 def select(available: HeadsConfig | None, choice: HeadsChoice, source: str = "the checkpoint"
            ) -> HeadsConfig | None:
     """The heads to run: `available` (the checkpoint's; None: it has none) narrowed to

@@ -1,4 +1,6 @@
-"""Displacement velocities: each agent's velocity from its displacement between frames, the heads' second velocity reading.
+"""Displacement velocities: each agent's velocity from its displacement between frames.
+
+The heads' second velocity reading.
 
 Why: the box velocity is regressed from one frame's features, and for a car driving
 head-on at the ego in its own lane the `cpu` model often reads it backwards (a probe of

@@ -64,5 +64,6 @@ def from_model_output(out: dict, speed: torch.Tensor, agent_valid: torch.Tensor 
             *keep.shape, *v.shape[2:])) for k, v in agents.items()}
     last = out["map"][-1]
     found = {"path": path, "speed": speed, "command": out["command"], **agents,
-             "map_points": last["points"], "map_boundary": last["cls"].detach().sigmoid()[..., BOUNDARY_CLASS]}
+             "map_points": last["points"],
+             "map_boundary": last["cls"].detach().sigmoid()[..., BOUNDARY_CLASS]}
     return HeadInputs(**{k: v.detach() for k, v in found.items()})

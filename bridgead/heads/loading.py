@@ -66,8 +66,9 @@ def heads_from_checkpoint(data: dict, source: str, model_config: BridgeADConfig,
     checkpoint's); ValueError when the heads that run have no swerve head."""
     config = select(checkpoint_heads(data, source), choice, source)
     if keep_margin is not None and (config is None or not config.swerve):
-        raise ValueError(f"a swerve keep margin ({keep_margin}) is given, but {source} "
-                         f"{'runs no swerve head' if checkpoint_heads(data, source) else 'has no swerve head'}")
+        have = checkpoint_heads(data, source)
+        where = "has no swerve head" if have is None or not have.swerve else "runs no swerve head"
+        raise ValueError(f"a swerve keep margin ({keep_margin}) is given, but {source} {where}")
     if config is None:
         return None
     heads = PlanHeads(config, model_config, keep_margin)

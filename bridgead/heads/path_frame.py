@@ -100,7 +100,8 @@ class AgentEncoder(nn.Module):
     speed, command and the path's own distances. No parameters: each head applies its own
     MLP to `agents` (the ego features beside each agent's)."""
 
-    def __init__(self, t_plan: int, num_classes: int, num_commands: int, track_velocity: bool = False) -> None:
+    def __init__(self, t_plan: int, num_classes: int, num_commands: int,
+                 track_velocity: bool = False) -> None:
         super().__init__()
         self.t_plan = t_plan
         self.num_classes = num_classes
@@ -116,7 +117,7 @@ class AgentEncoder(nn.Module):
         commands = F.one_hot(inputs.command.long(), self.num_commands).to(path)
         own = step_lengths(path)                                                         # (B, T)
         ego = torch.cat([(speed / V_SCALE_MPS)[:, None], commands, own.cumsum(dim=-1) / S_SCALE_M], dim=-1)
-        points = torch.cat([inputs.agent_xy[:, :, None], inputs.agent_future], dim=2).detach()   # (B, N, P, 2)
+        points = torch.cat([inputs.agent_xy[:, :, None], inputs.agent_future], dim=2).detach()  # (B, N, P, 2)
         s, d = path_coordinates(points, path)
         agents = torch.cat([s / S_SCALE_M, d / D_SCALE_M, inputs.confidence.detach()[..., None],
                             F.one_hot(inputs.classes.long(), self.num_classes).to(path),

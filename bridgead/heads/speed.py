@@ -53,4 +53,5 @@ class SpeedHead(nn.Module):
         pooled = h.amax(dim=1)
         pooled = torch.where(torch.isfinite(pooled), pooled, torch.zeros_like(pooled))   # no agent: zeros
         z = self.out(torch.cat([pooled, ego], dim=-1))                                   # (B, T)
-        return F.softplus(step_lengths(inputs.path.detach()) + STEP_SCALE_M * z, beta=SHARPNESS).cumsum(dim=-1)
+        own = step_lengths(inputs.path.detach())
+        return F.softplus(own + STEP_SCALE_M * z, beta=SHARPNESS).cumsum(dim=-1)

@@ -184,7 +184,7 @@ class BridgeAD(nn.Module):
             "plan_modes": plan_modes,                  # (B, Mp, T_plan, 2), mode = command * plan_modes + j
             "plan_scores": plan_scores,                # (B, Mp) logits
             "plan_mode_index": mode_index,             # (B,)
-            "plan": plan,                              # (B, T_plan, 2) ego frame, 0.5 s steps: the chosen mode
+            "plan": plan,                              # (B, T_plan, 2) the chosen mode (ego frame, 0.5 s)
             "agent_valid": agent_valid,                # (B, N) bool, the agents the ego attends to; None: all
             "command": command,                        # (B,)
             "motion_queries": motion_q,                # (B, N, M, T_mot, C)

@@ -38,7 +38,8 @@ def checkpoint_record(config: dict, state: dict[str, torch.Tensor], meta: dict |
     def cpu(s: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
         return {k: v.detach().to("cpu").clone() for k, v in s.items()}
     return {"format": FORMAT, "version": VERSION, "config": config, "model": cpu(state),
-            "heads": None if heads is None else {"config": dict(heads["config"]), "state": cpu(heads["state"])},
+            "heads": (None if heads is None
+                      else {"config": dict(heads["config"]), "state": cpu(heads["state"])}),
             "meta": dict(meta or {})}
 
 

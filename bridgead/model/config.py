@@ -9,7 +9,6 @@ T_plan 6, K 3, T_m2m 6, T_p2p 3, 704x256 input, ResNet-50 (BridgeAD-S).
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass, field
 
 from bridgead.interface import ACTOR_CLASSES, CAMERA_NAMES, MAP_CLASSES, T_MOT, T_PLAN

@@ -2,9 +2,9 @@
 
 Model checkpoint (`--out CKPT`, what `bridgead.adapter` and `eval-openloop` read), a
 plain dict loadable with torch.load(weights_only=True):
-    {"format": "bridgead-checkpoint", "version": 1,
-     "config": BridgeADConfig.to_dict(), "model": state_dict,
-     "meta": {"stage", "steps", "ablations", "data", "wall_s", ...}}
+    bridgead.model.checkpoint's layout (version 2): "config": BridgeADConfig.to_dict(),
+    "model": state_dict, "heads": None (the trainer fits the paper's model; the heads are
+    added by train-speed-head), "meta": {"stage", "steps", "ablations", "data", "wall_s", ...}
 
 Trainer state (`CKPT.state.pt` next to it): model + optimiser + scheduler + sampler +
 RNG states + counters, everything a resumed run needs to continue exactly. Both are
@@ -19,7 +19,7 @@ from pathlib import Path
 import torch
 
 # One format, owned by the model package; read it back with bridgead.model.checkpoint.read_checkpoint.
-from bridgead.model.checkpoint import FORMAT, VERSION
+from bridgead.model.checkpoint import checkpoint_record
 
 
 def atomic_torch_save(obj: object, path: Path) -> None:
@@ -32,9 +32,7 @@ def atomic_torch_save(obj: object, path: Path) -> None:
 
 def save_model_checkpoint(path: Path, model: torch.nn.Module, config_dict: dict, meta: dict) -> None:
     """Write the adapter-facing checkpoint (float32 weights on the CPU)."""
-    state = {k: v.detach().to("cpu").clone() for k, v in model.state_dict().items()}
-    atomic_torch_save({"format": FORMAT, "version": VERSION,
-                       "config": config_dict, "model": state, "meta": meta}, path)
+    atomic_torch_save(checkpoint_record(config_dict, model.state_dict(), meta), path)
 
 
 def state_path(ckpt_path: Path) -> Path:

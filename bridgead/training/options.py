@@ -38,12 +38,12 @@ class TrainOptions(BaseModel):
     plan_hard_gain: float = Field(0.0, ge=0)
     plan_hard_cap_m: float = Field(4.0, gt=0)
     # BridgeADConfig fields set on top of the named configuration (`--set FIELD=VALUE`),
-    # e.g. {"plan_score_loss": "soft"}; checked against the config when the run starts.
+    # e.g. {"agent_topk": 5}; checked against the config when the run starts.
     config_overrides: dict[str, bool | int | float | str] = Field(default_factory=dict)
     # Parameter-name prefixes to train (`--train-only`); empty: all. The rest stay frozen.
     trainable: tuple[str, ...] = ()
     # Learning-rate factors by parameter-name prefix (`--lr-scale PREFIX=FACTOR`), e.g.
-    # {"clearance": 10.0} for a zero-started head added to a trained model; the first
+    # {"planning.head.score": 10.0} to retrain the mode scores of a trained model faster; the first
     # matching prefix wins, the rest of the model trains at `lr`.
     lr_scales: dict[str, float] = Field(default_factory=dict)
     grad_clip: float = Field(10.0, gt=0, description="max global gradient norm")

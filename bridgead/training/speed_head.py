@@ -1,7 +1,7 @@
-"""Fit the speed-profile head (bridgead.model.speed_profile) on a frozen model's outputs.
+"""Fit the plan-refinement heads (bridgead.heads: speed, gate, swerve) on a frozen model's outputs.
 
-The head reads only detached outputs of the rest of the model, so it is trained after
-it, as a third stage: the frozen model plays every scene once, as in open-loop
+The heads read only detached outputs of the model, so they are trained after it, as a
+third stage: the frozen model plays every scene once, as in open-loop
 evaluation (batch 1, memory reset at each scene start), the head's inputs and the
 expert's future are cached per scene, and the head is then fitted on random minibatches
 of cached frames, many passes over them. Measured on this 2-core machine: one forward of
@@ -33,21 +33,20 @@ import torch.nn.functional as F
 
 from bridgead.data.format import atomic_write_bytes, file_sha256, read_scene
 
-# Per-frame arrays of a cache file: the head's inputs (speed_profile.head_inputs) and targets.
+# Per-frame arrays of a cache file: the heads' inputs (bridgead.heads.inputs.HeadInputs) and targets.
 INPUT_KEYS = ("path", "speed", "command", "agent_xy", "agent_future", "agent_velocity", "agent_size",
               "confidence", "classes")
 TARGET_KEYS = ("ego_future", "ego_future_valid")
-# The model's predicted map (bridgead.model.swerve.map_inputs), read by the swerve head.
+# The model's predicted map (HeadInputs.map_points, map_boundary), read by the swerve head.
 MAP_KEYS = ("map_points", "map_boundary")
 # Inputs derived from the cached ones and the shards' poses when the heads read displacement
-# velocities (bridgead.model.displacement), as the model derives them at run time.
+# velocities (bridgead.heads.displacement), as the heads stage derives them at run time.
 TRACK_KEYS = ("agent_track_velocity", "agent_tracked")
-# --target: the speed head on the expert's distance and the limit head (both) or the gate head
-# (gate) on the capped one (the plan drives at the lesser; bridgead.training.speed_targets), or
-# one speed head on either; or (swerve) only the swerve head beside the input's heads, which
-# are kept (bridgead.model.swerve).
-TARGETS = ("both", "gate", "capped", "expert", "swerve")
-HEAD_PREFIXES = ("speed_profile.", "speed_profile_capped.", "swerve.")
+# --target: what is fitted. speed: a fresh speed head alone, on the expert's distance;
+# gate: a fresh speed head on it and the gate head beside it, on the distance capped where the
+# chosen path is blocked (the plan drives at the lesser; bridgead.training.speed_targets);
+# swerve: only a swerve head, beside the input's speed and gate heads, which are kept.
+TARGETS = ("speed", "gate", "swerve")
 CACHED_KEYS = INPUT_KEYS + TARGET_KEYS + MAP_KEYS
 
 
@@ -64,9 +63,9 @@ class SpeedHeadOptions:
     seed: int = 0
     workers: int = 2
     threads: int | None = None
-    target: str = "both"
-    track_velocity: bool = False       # the heads also read displacement velocities (model/displacement.py)
-    keep_margin: float = 0.0           # swerve: the checkpoint's plan_swerve_keep_margin (model/swerve.py)
+    target: str = "gate"
+    track_velocity: bool = False       # the heads also read displacement velocities (heads/displacement.py)
+    keep_margin: float = 0.0           # swerve: the default keep margin stored with the heads
 
     def validate(self) -> SpeedHeadOptions:
         problems = []
@@ -107,9 +106,7 @@ def scene_arrays(model, frames: list) -> dict[str, np.ndarray]:
     """Play one scene's frames through the frozen model; the head's inputs and targets per
     frame, stacked (F, ...)."""
     from bridgead.data.batching import frames_to_batch
-    from bridgead.model.bridgead import top_k_mask
-    from bridgead.model.speed_profile import head_inputs
-    from bridgead.model.swerve import map_inputs
+    from bridgead.heads.inputs import from_model_output
 
     cfg = model.config
     rows: dict[str, list[np.ndarray]] = {k: [] for k in CACHED_KEYS}
@@ -119,12 +116,9 @@ def scene_arrays(model, frames: list) -> dict[str, np.ndarray]:
             size = (cfg.image_width, cfg.image_height)
             inputs, _ = frames_to_batch([frame], size, cfg.ego_status_dim, "cpu")
             out = model(**inputs)
-            found = head_inputs(out["plan_path"], inputs["ego_status"][:, 0].float(), out["command"],
-                                out["boxes"], out["motion_offsets"], out["motion_scores"], out["box_scores"],
-                                out["box_classes"], top_k_mask(out["box_scores"], cfg.agent_topk))
-            found.update(map_inputs(out["map"]))
+            found = from_model_output(out, inputs["ego_status"][:, 0].float(), out["agent_valid"])
             for key in INPUT_KEYS + MAP_KEYS:
-                rows[key].append(found[key][0].numpy())
+                rows[key].append(getattr(found, key)[0].numpy())
             rows["ego_future"].append(np.asarray(frame.ego_future, np.float32))
             rows["ego_future_valid"].append(np.asarray(frame.ego_future_valid, bool))
     return {k: np.stack(v) for k, v in rows.items()}
@@ -197,11 +191,11 @@ def collect(opts: SpeedHeadOptions, progress: bool = True) -> tuple[dict[str, np
             loaded[i] = arrays
     parts = [loaded[i] for i in range(len(shards))]
     stacked = {k: np.concatenate([p[k] for p in parts]) for k in CACHED_KEYS}
-    from bridgead.model.speed_profile import arc_lengths
+    from bridgead.heads.path_frame import arc_lengths
 
     expert = arc_lengths(torch.as_tensor(stacked["ego_future"], dtype=torch.float64))
     stacked["target_expert"] = expert.numpy().astype(np.float32)
-    capped, track = opts.target not in ("expert", "swerve"), opts.track_velocity
+    capped, track = opts.target == "gate", opts.track_velocity
     if capped or track:                  # these read the shards again (ground truth, poses)
         extras = [_scene_extras(path, parts[i], capped, track) for i, (path, _) in enumerate(shards)]
         for key in extras[0]:
@@ -231,7 +225,7 @@ def scene_track_velocity(frames: list, arrays: dict[str, np.ndarray]) -> dict[st
     """The displacement velocities (F, K, 2) and matches (F, K) of one scene's cached top-k
     agents, frame to frame from the scene's start, as the model's DisplacementTracker gives
     them when it plays the scene (poses as the model receives them: float32)."""
-    from bridgead.model.displacement import displacement_velocity
+    from bridgead.heads.displacement import displacement_velocity
     from bridgead.model.geometry import relative_pose
 
     pose = torch.as_tensor(np.stack([f.ego2world for f in frames]), dtype=torch.float32).double()
@@ -251,11 +245,12 @@ def fit(head: torch.nn.Module, arrays: dict[str, np.ndarray], target: str, opts:
         progress: bool = True) -> list[float]:
     """Fit `head` on random minibatches of the cached frames (AdamW, cosine schedule, no
     warm-up: the head is small and starts from scratch); returns the per-step losses.
-    target "expert" or "capped": a SpeedProfileHead against arrays[f"target_{target}"];
-    "limit": the ClearanceLimitHead with limit_loss on both targets; "gate": the
-    BlockingGateHead with a binary cross-entropy on gate_labels; "swerve": the SwerveHead
-    with a cross-entropy on swerve_labels."""
-    from bridgead.model.speed_profile import gate_labels, limit_loss, progress_loss, standing_stop_distance
+    target "speed": a SpeedHead against the expert's distance (head_losses.progress_loss);
+    "gate": the GateHead with a binary cross-entropy on head_losses.gate_labels; "swerve":
+    the SwerveHead with a cross-entropy on head_losses.swerve_labels."""
+    from bridgead.heads.gate import standing_stop_distance
+    from bridgead.heads.inputs import HeadInputs
+    from bridgead.training.head_losses import gate_labels, progress_loss
     from bridgead.training.schedule import lr_factor
 
     data = {k: torch.as_tensor(v) for k, v in arrays.items()}
@@ -268,33 +263,29 @@ def fit(head: torch.nn.Module, arrays: dict[str, np.ndarray], target: str, opts:
     bar = None
     if progress:
         from tqdm import tqdm
-        bar = tqdm(total=opts.steps, desc=f"speed-head fit ({target})", file=sys.stderr, dynamic_ncols=True)
+        bar = tqdm(total=opts.steps, desc=f"head fit ({target})", file=sys.stderr, dynamic_ncols=True)
     head.train()
     for step in range(opts.steps):
         for group in optimizer.param_groups:
             group["lr"] = opts.lr * lr_factor(step, opts.steps, 0)
         idx = torch.randint(0, n, (opts.batch_size,), generator=generator)
         batch = {k: v[idx] for k, v in data.items()}
-        inputs = {k: batch[k].float() if batch[k].is_floating_point() else batch[k]
-                  for k in INPUT_KEYS + TRACK_KEYS if k in batch}
+        inputs = HeadInputs(**{k: batch[k].float() if batch[k].is_floating_point() else batch[k]
+                               for k in INPUT_KEYS + TRACK_KEYS if k in batch})
         valid = batch["ego_future_valid"].bool()
         if target == "gate":
-            stop = standing_stop_distance(inputs["path"], inputs["agent_xy"], inputs["agent_size"])
+            stop = standing_stop_distance(inputs.path, inputs.agent_xy, inputs.agent_size)
             labels, weights = gate_labels(stop, batch["target_capped"], batch["target_expert"], valid)
-            per_agent = F.binary_cross_entropy_with_logits(head.logits(**inputs), labels, reduction="none")
+            per_agent = F.binary_cross_entropy_with_logits(head.logits(inputs), labels, reduction="none")
             loss = _weighted_mean(per_agent, weights)
         elif target == "swerve":
-            agents = {k: v for k, v in inputs.items() if k not in ("path", "speed", "command")}
-            logits = head.score(batch["swerve_candidates"], batch["swerve_bounds"], inputs["speed"],
-                                inputs["command"], **agents)
+            logits = head.score(batch["swerve_candidates"], batch["swerve_bounds"], inputs)
             loss = _weighted_mean(F.cross_entropy(logits, batch["swerve_label"], reduction="none"),
                                   batch["swerve_weight"])
-        elif target == "limit":
-            loss = limit_loss(head(**inputs), batch["target_capped"], batch["target_expert"], valid)
         else:
-            loss = progress_loss(head(**inputs), batch[f"target_{target}"], valid)
+            loss = progress_loss(head(inputs), batch["target_expert"], valid)
         if not torch.isfinite(loss):
-            raise FloatingPointError(f"non-finite speed-head loss at step {step}")
+            raise FloatingPointError(f"non-finite {target}-head loss at step {step}")
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()
@@ -318,8 +309,9 @@ def _weighted_mean(values: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
 def _swerve_frames(head: torch.nn.Module, data: dict[str, torch.Tensor], chunk: int = 1024
                    ) -> dict[str, torch.Tensor]:
     """Per cached frame, the swerve head's candidates (F, C, T, 2), their boundary features
-    (F, C, 2), and its label and weight (F,) (bridgead.model.swerve.swerve_labels)."""
-    from bridgead.model.swerve import boundary_features, swerve_labels
+    (F, C, 2), and its label and weight (F,) (head_losses.swerve_labels)."""
+    from bridgead.heads.swerve import boundary_features
+    from bridgead.training.head_losses import swerve_labels
 
     parts: dict[str, list[torch.Tensor]] = {k: [] for k in ("candidates", "bounds", "label", "weight")}
     with torch.no_grad():
@@ -336,52 +328,50 @@ def _swerve_frames(head: torch.nn.Module, data: dict[str, torch.Tensor], chunk: 
 
 
 def train_speed_head(opts: SpeedHeadOptions, progress: bool = True) -> dict:
-    """Collect (or reuse) the cached inputs, fit new heads (TARGETS: `both` fits the speed
-    head on the expert's distance, then the limit head on the capped one beside it; `gate`
-    the gate head in its place; `swerve` only a swerve head, the input's heads kept), and
-    write the frozen model with them to opts.out; returns a summary."""
-    from bridgead.model.bridgead import BridgeAD
-    from bridgead.model.checkpoint import load_checkpoint, save_checkpoint
+    """Collect (or reuse) the cached inputs, fit new heads (TARGETS: `speed` a speed head
+    alone; `gate` the speed head, then the gate head beside it; `swerve` only a swerve
+    head, the input's heads kept), and write the frozen model with them to opts.out (the
+    new checkpoint layout: the model, and the heads' config and state); returns a summary."""
+    from bridgead.heads.config import HeadsConfig
+    from bridgead.heads.loading import checkpoint_heads, save_model_with_heads
+    from bridgead.heads.stage import PlanHeads
+    from bridgead.model.checkpoint import checkpoint_meta, model_from_checkpoint, read_checkpoint
 
     opts.validate()
     if opts.threads:
         torch.set_num_threads(opts.threads)
-    frozen, meta = load_checkpoint(opts.checkpoint, None, "cpu")     # a clear error before any work
+    data = read_checkpoint(opts.checkpoint)          # a clear error before any work
+    source = f"checkpoint {opts.checkpoint}"
+    frozen = model_from_checkpoint(data, source)
+    meta = checkpoint_meta(data)
+    have = checkpoint_heads(data, source)
     swerve = opts.target == "swerve"
     if swerve:
-        if not frozen.config.plan_speed_head:
+        if have is None or not have.speed:
             raise ValueError(f"{opts.checkpoint}: --target swerve fits the swerve head beside the "
                              "checkpoint's speed heads, and it has none (fit them first)")
         # the swerve head reads what the checkpoint's heads read
-        opts = dataclasses.replace(opts, track_velocity=frozen.config.plan_head_track_velocity)
+        opts = dataclasses.replace(opts, track_velocity=have.track_velocity)
     arrays, collect_s = collect(opts, progress)
     torch.manual_seed(opts.seed)
-    both = opts.target in ("both", "gate")
+    hidden = frozen.config.embed_dims
     if swerve:        # the input's heads are kept; only the swerve head is new
-        config = frozen.config.replace(plan_swerve_head=True, plan_swerve_keep_margin=opts.keep_margin)
-        fresh = ("swerve.",)
-        heads = [("swerve", "swerve")]
-    else:             # fresh heads, and no swerve head (it was fitted beside other heads)
-        config = frozen.config.replace(plan_speed_head=True, plan_speed_capped_head=both,
-                                       plan_limit_gate=opts.target == "gate",
-                                       plan_head_track_velocity=opts.track_velocity, plan_swerve_head=False,
-                                       plan_swerve_keep_margin=0.0)
-        fresh = HEAD_PREFIXES
-        # `both` / `gate`: the speed head on the expert's distance, then the limit or gate head beside it
-        second = "gate" if opts.target == "gate" else "limit"
-        heads = [("speed_profile", "expert" if both else opts.target)] + ([("speed_profile_capped", second)]
-                                                                          if both else [])
-    model = BridgeAD(config)
-    # Everything but the heads being fitted comes from the input; heads it may already have
-    # are not reused, so every fit starts from the same fresh head.
-    frozen_state = {k: v for k, v in frozen.state_dict().items() if not k.startswith(fresh)}
-    missing = model.load_state_dict(frozen_state, strict=False)
-    if missing.unexpected_keys or any(not k.startswith(fresh) for k in missing.missing_keys):
-        raise ValueError(f"{opts.checkpoint}: weights do not match the model with a speed head")
+        config = dataclasses.replace(have, swerve=True, swerve_keep_margin=opts.keep_margin)
+        heads = PlanHeads(config, frozen.config)
+        kept = {k: v for k, v in data["heads"]["state"].items() if not k.startswith("swerve.")}
+        result = heads.load_state_dict(kept, strict=False)
+        if result.unexpected_keys or any(not k.startswith("swerve.") for k in result.missing_keys):
+            raise ValueError(f"{opts.checkpoint}: its heads' weights do not match their config")
+        fits_todo = [("swerve", "swerve")]
+    else:             # fresh heads, and no swerve head (it is fitted beside the others)
+        config = HeadsConfig(speed=True, gate=opts.target == "gate", track_velocity=opts.track_velocity,
+                             hidden=hidden)
+        heads = PlanHeads(config, frozen.config)
+        fits_todo = [("speed", "speed")] + ([("gate", "gate")] if config.gate else [])
     window = max(1, min(100, opts.steps // 4))          # loss means over the first / last steps
     fits = []
-    for name, target in heads:
-        head = getattr(model, name)
+    for name, target in fits_todo:
+        head = getattr(heads, name)
         t0 = time.perf_counter()
         losses = fit(head, arrays, target, opts, progress)
         fits.append({"head": name, "target": target, "loss_start": float(np.mean(losses[:window])),
@@ -394,5 +384,5 @@ def train_speed_head(opts: SpeedHeadOptions, progress: bool = True) -> dict:
                "loss_window": window,
                "loss_start": fits[0]["loss_start"], "loss_end": fits[0]["loss_end"], "fits": fits,
                "collect_s": collect_s, "fit_s": sum(f["fit_s"] for f in fits)}
-    save_checkpoint(opts.out, model, {**meta, "speed_head": summary})
+    save_model_with_heads(opts.out, frozen, heads, {**meta, "speed_head": summary})
     return {"out": str(opts.out), **summary}

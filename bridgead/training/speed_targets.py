@@ -1,4 +1,4 @@
-"""Targets of the speed-profile head: the expert's distance, capped where the chosen path is blocked.
+"""Target distances of the speed and gate heads: the expert's, capped where the chosen path is blocked.
 
 Why a cap: the head times the path the model chose, and the expert's distance along its
 own future only fits that path when the two paths agree. Where they do not (the
@@ -25,7 +25,7 @@ import torch
 from bridgead.data.format import KeyFrame
 from bridgead.evaluation.boxes import corners_array
 from bridgead.evaluation.planning import agent_future_yaws
-from bridgead.model.speed_profile import arc_lengths, drive_along, path_coordinates
+from bridgead.heads.path_frame import arc_lengths, drive_along, path_coordinates
 
 LATERAL_MARGIN_M = 0.3     # an agent this close beside the ego's sides blocks its path
 GAP_M = 1.0                # the ego's front stops this far short of a blocking agent

@@ -84,7 +84,7 @@ def _require_prefixes(names: list[str], prefixes, option: str, what: str) -> Non
 
 def freeze_all_but(model: torch.nn.Module, prefixes: tuple[str, ...]) -> int:
     """Train only the parameters whose names start with one of `prefixes` (e.g.
-    "clearance", "planning.head.score"); the others are frozen and frozen batch norms
+    "planning.head.score"); the others are frozen and frozen batch norms
     keep their running statistics (eval mode). Returns the number of trainable
     parameters; ValueError when a prefix matches nothing."""
     _require_prefixes([name for name, _ in model.named_parameters()], prefixes, "--train-only", "parameter")

@@ -24,6 +24,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--threads", type=int, default=None, help="torch CPU threads")
     parser.add_argument("--swerve-keep-margin", type=float, default=None,
                         help="the swerve head's keep margin in place of the checkpoint's (docs/training.md)")
+    parser.add_argument("--heads", default="all",
+                        help="the plan-refinement heads that run: all (the checkpoint's), none (the "
+                             "paper's model) or a comma-separated list of speed, gate, swerve")
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
 
@@ -48,9 +51,11 @@ def main(args: argparse.Namespace) -> int:
         from bridgead.adapter import DEFAULT_CHECKPOINT
         checkpoint = DEFAULT_CHECKPOINT
     try:
+        from bridgead.heads.config import parse_heads_option
+
         data = args.data[0] if len(args.data) == 1 else tuple(args.data)
         result = evaluate(checkpoint, data, device=args.device, max_scenes=args.max_scenes,
-                          swerve_keep_margin=args.swerve_keep_margin)
+                          swerve_keep_margin=args.swerve_keep_margin, heads=parse_heads_option(args.heads))
     except (FileNotFoundError, ValueError) as exc:
         print(f"bridgead eval-openloop: {exc}", file=sys.stderr)
         return 2

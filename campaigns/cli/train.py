@@ -40,13 +40,13 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="deviation (m) beyond which the planning-loss weight stops growing")
     parser.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE", dest="overrides",
                         help="set a model-config field on top of --config (repeatable), e.g. "
-                             "plan_score_loss=soft or plan_clearance_score=true (docs/training.md)")
+                             "agent_topk=5 or mot2plan=false (docs/training.md)")
     parser.add_argument("--train-only", action="append", default=[], metavar="PREFIX", dest="trainable",
                         help="train only parameters whose names start with PREFIX (repeatable; e.g. "
-                             "clearance); the rest of the model stays frozen")
+                             "planning.head.score); the rest of the model stays frozen")
     parser.add_argument("--lr-scale", action="append", default=[], metavar="PREFIX=FACTOR", dest="lr_scales",
                         help="learning rate x FACTOR for parameters whose names start with PREFIX "
-                             "(repeatable; e.g. clearance=10 for a zero-started head)")
+                             "(repeatable; e.g. planning.head.score=10)")
     parser.add_argument("--checkpoint-every", type=int, default=200, help="steps between resume checkpoints")
     parser.add_argument("--device", default="auto", help="auto (cuda when available), cpu, cuda[:N]")
     parser.add_argument("--threads", type=int, default=None, help="torch CPU threads")
@@ -56,7 +56,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def parse_overrides(items: list[str]) -> dict[str, bool | int | float | str]:
-    """["plan_score_loss=soft", "plan_clearance_score=true"] -> typed values (true/false,
+    """["agent_topk=5", "mot2plan=false"] -> typed values (true/false,
     integers and decimals are converted; anything else stays a string)."""
     out: dict[str, bool | int | float | str] = {}
     for item in items:
@@ -78,7 +78,7 @@ def parse_overrides(items: list[str]) -> dict[str, bool | int | float | str]:
 
 
 def parse_lr_scales(items: list[str]) -> dict[str, float]:
-    """["clearance=10"] -> {"clearance": 10.0}."""
+    """["planning.head.score=10"] -> {"planning.head.score": 10.0}."""
     out: dict[str, float] = {}
     for item in items:
         prefix, sep, text = item.partition("=")

@@ -1,9 +1,10 @@
 """`bridgead train-speed-head --data DIR [DIR ...] --checkpoint CKPT --out CKPT`.
 
-Adds the learned speed-profile head and its companion (bridgead.model.speed_profile), or a
-swerve head beside them (bridgead.model.swerve, `--target swerve`), to a trained model:
-the model plays every scene once with its weights frozen, the head's inputs are cached
-(bridgead.training.speed_head), and the head is fitted on them. The input checkpoint is
+Adds plan-refinement heads (bridgead.heads) to a trained model: the speed head and the
+gate head beside it (`--target gate`, as shipped), the speed head alone (`speed`), or a
+swerve head beside the checkpoint's heads (`swerve`). The model plays every scene once
+with its weights frozen, the heads' inputs are cached (bridgead.training.speed_head), and
+the heads are fitted on them. The input checkpoint is
 never modified; rerunning after an interruption reuses the cached scenes.
 """
 
@@ -28,20 +29,21 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--weight-decay", type=float, default=0.3,
                         help="AdamW weight decay; it pulls the head towards the mode's own timing "
                              "(docs/training.md)")
-    parser.add_argument("--target", choices=("both", "gate", "capped", "expert", "swerve"), default="both",
-                        help="both: the speed head on the expert's distance and the limit head on the "
-                             "distance capped where the chosen path is blocked, the plan driving at the "
-                             "lesser (default); gate: the gate head (which detected agent blocks the "
-                             "path) in the limit head's place; capped or expert: one head on that target; "
-                             "swerve: only the swerve head (which sideways shift of the path to drive), "
-                             "beside the checkpoint's heads, which are kept")
+    parser.add_argument("--target", choices=("speed", "gate", "swerve"), default="gate",
+                        help="gate: the speed head on the expert's distance and the gate head (which "
+                             "detected agent blocks the path) on the distance capped where the chosen path "
+                             "is blocked, the plan driving at the lesser (default; the shipped heads' first "
+                             "fit); speed: the speed head alone; swerve: only the swerve head (which "
+                             "sideways shift of the path to drive), beside the checkpoint's heads, which "
+                             "are kept")
     parser.add_argument("--track-velocity", action="store_true",
                         help="the heads also read each agent's velocity from its displacement since the "
                              "last frame (docs/training.md, \"Displacement velocities\"); with --target "
                              "swerve the checkpoint's heads decide")
     parser.add_argument("--keep-margin", type=float, default=0.0,
                         help="with --target swerve: the logit margin by which a shift must beat the "
-                             "mode's own path (stored in the checkpoint; docs/training.md)")
+                             "mode's own path, stored with the heads as their default (a planner's "
+                             "swerve_keep_margin overrides it at run time; docs/training.md)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--workers", type=int, default=2, help="processes playing scenes through the model")
     parser.add_argument("--threads", type=int, default=None, help="torch CPU threads per process")
@@ -65,6 +67,6 @@ def main(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(summary))
     else:
-        print(f"speed head fitted on {summary['frames']} frames (loss {summary['loss_start']:.3f} -> "
+        print(f"heads fitted on {summary['frames']} frames (loss {summary['loss_start']:.3f} -> "
               f"{summary['loss_end']:.3f}); checkpoint {summary['out']}", file=sys.stderr)
     return 0
