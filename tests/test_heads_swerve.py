@@ -1,22 +1,26 @@
-"""The swerve head (bridgead.model.swerve): shifted candidate paths, road-boundary
-features, labels from the expert's future, and the head inside the model."""
+"""The swerve head (bridgead.heads.swerve): shifted candidate paths, road-boundary
+features, labels from the expert's future, the keep margin, and the head in the stage."""
 
 import pytest
 import torch
 from model_rig import model_inputs, one_torch_thread  # noqa: F401
 
-from bridgead.model.bridgead import BridgeAD
-from bridgead.model.config import get_config
-from bridgead.model.speed_profile import drive_along, path_coordinates
-from bridgead.model.swerve import (
+from bridgead.heads.config import HeadsConfig
+from bridgead.heads.inputs import HeadInputs
+from bridgead.heads.loading import ModelWithHeads
+from bridgead.heads.path_frame import AgentEncoder, drive_along, path_coordinates
+from bridgead.heads.stage import PlanHeads
+from bridgead.heads.swerve import (
     KEEP_INDEX,
     SWERVE_OFFSETS_M,
     SwerveHead,
     boundary_features,
     choose,
     offset_paths,
-    swerve_labels,
 )
+from bridgead.model.bridgead import BridgeAD
+from bridgead.model.config import get_config
+from bridgead.training.head_losses import swerve_labels
 
 
 def _straight(speed: float = 12.0, steps: int = 6) -> torch.Tensor:
@@ -84,14 +88,18 @@ def test_labels_name_the_candidate_the_expert_drives_and_keep_the_path_when_it_b
     assert float(weight) == 0.0                                          # an incomplete future: no weight
 
 
-def _head_inputs(n: int = 3) -> dict[str, torch.Tensor]:
+def _head_inputs(n: int = 3) -> HeadInputs:
     g = torch.Generator().manual_seed(0)
-    return {"path": _straight(12.0), "speed": torch.tensor([12.0]), "command": torch.tensor([2]),
-            "agent_xy": torch.randn(1, n, 2, generator=g) * 10,
-            "agent_future": torch.randn(1, n, 6, 2, generator=g),
-            "agent_velocity": torch.zeros(1, n, 2), "agent_size": torch.ones(1, n, 2),
-            "confidence": torch.full((1, n), 0.5), "classes": torch.zeros(1, n, dtype=torch.long),
-            "map_points": _kerb(-5.25)[0], "map_boundary": torch.ones(1, 1)}
+    return HeadInputs(path=_straight(12.0), speed=torch.tensor([12.0]), command=torch.tensor([2]),
+                      agent_xy=torch.randn(1, n, 2, generator=g) * 10,
+                      agent_future=torch.randn(1, n, 6, 2, generator=g),
+                      agent_velocity=torch.zeros(1, n, 2), agent_size=torch.ones(1, n, 2),
+                      confidence=torch.full((1, n), 0.5), classes=torch.zeros(1, n, dtype=torch.long),
+                      map_points=_kerb(-5.25)[0], map_boundary=torch.ones(1, 1))
+
+
+def _head() -> SwerveHead:
+    return SwerveHead(AgentEncoder(6, 6, 3), 16)
 
 
 def _favour(head: SwerveHead, index: int) -> None:
@@ -105,18 +113,19 @@ def _favour(head: SwerveHead, index: int) -> None:
 
 
 def test_an_untrained_head_keeps_the_mode_s_path_and_a_trained_one_moves_it():
-    head = SwerveHead(6, 6, 3, 16)
+    head = _head()
     inputs = _head_inputs()
-    chosen, shift = head(**inputs)
-    assert torch.equal(chosen, inputs["path"]) and float(shift) == 0.0
+    chosen, shift = head(inputs)
+    assert torch.equal(chosen, inputs.path) and float(shift) == 0.0
     _favour(head, 0)
-    chosen, shift = head(**inputs)
+    chosen, shift = head(inputs)
     assert float(shift) == SWERVE_OFFSETS_M[0]
-    assert torch.allclose(chosen, offset_paths(inputs["path"], inputs["speed"])[:, 0])
+    assert torch.allclose(chosen, offset_paths(inputs.path, inputs.speed)[:, 0])
     # no detected agents at all still gives a choice
-    agents = ("agent_", "confidence", "classes")
-    empty = {k: v[:, :0] if k.startswith(agents) else v for k, v in inputs.items()}
-    assert head(**empty)[0].shape == (1, 6, 2)
+    empty = _head_inputs(n=0)
+    assert head(empty)[0].shape == (1, 6, 2)
+    with pytest.raises(ValueError, match="reads the predicted map"):
+        head(inputs.replace(map_points=None))
 
 
 def test_a_shift_is_taken_only_when_it_beats_the_mode_s_own_path_by_the_keep_margin():
@@ -131,36 +140,37 @@ def test_a_shift_is_taken_only_when_it_beats_the_mode_s_own_path_by_the_keep_mar
     assert choose(logits, -0.6).tolist() == [0, 4, 1]                 # a negative margin favours shifts
     # inside the head: the favoured shift's lead over the mode's own path decides
     inputs = _head_inputs()
-    head = SwerveHead(6, 6, 3, 16)
+    head = _head()
     _favour(head, 0)
-    logits = head.logits(**inputs)[0]
+    logits = head.scored(inputs)[1][0].detach()
     lead = float(logits[0] - logits[KEEP_INDEX])
     assert lead > 0
-    head.keep_margin = 0.9 * lead
-    assert float(head(**inputs)[1]) == SWERVE_OFFSETS_M[0]
-    head.keep_margin = 1.1 * lead
-    chosen, shift = head(**inputs)
-    assert float(shift) == 0.0 and torch.equal(chosen, inputs["path"])
-    cfg = get_config("cpu").replace(plan_speed_head=True, plan_swerve_head=True, plan_swerve_keep_margin=1.5)
-    assert BridgeAD(cfg).swerve.keep_margin == 1.5
+    assert float(head(inputs, 0.9 * lead)[1]) == SWERVE_OFFSETS_M[0]
+    chosen, shift = head(inputs, 1.1 * lead)
+    assert float(shift) == 0.0 and torch.equal(chosen, inputs.path)
+    # the stage's margin: the heads config's default, or the run's
+    cfg = get_config("cpu")
+    heads = HeadsConfig(speed=True, swerve=True, swerve_keep_margin=1.5)
+    assert PlanHeads(heads, cfg).keep_margin == 1.5
+    assert PlanHeads(heads, cfg, keep_margin=-0.5).keep_margin == -0.5
 
 
 @pytest.mark.parametrize("margin", [float("-inf"), float("inf"), float("nan")])
 def test_a_keep_margin_must_be_finite(margin):
-    with pytest.raises(ValueError, match="plan_swerve_keep_margin"):
-        get_config("cpu").replace(plan_speed_head=True, plan_swerve_head=True, plan_swerve_keep_margin=margin)
+    with pytest.raises(ValueError, match="swerve_keep_margin"):
+        HeadsConfig(speed=True, swerve=True, swerve_keep_margin=margin).validate()
 
 
 def test_the_model_drives_the_shifted_path_its_swerve_head_chooses():
-    cfg = get_config("cpu").replace(plan_speed_head=True, plan_swerve_head=True)
+    cfg = get_config("cpu")
     torch.manual_seed(0)
-    model = BridgeAD(cfg).eval()
+    model = ModelWithHeads(BridgeAD(cfg), PlanHeads(HeadsConfig(speed=True, swerve=True), cfg)).eval()
     inputs = model_inputs(cfg, batch=2, speed=10.0)
     with torch.no_grad():
         out = model(**inputs)
     assert torch.equal(out["plan_lateral_offset"], torch.zeros(2))        # untrained: the mode's path
     left = len(SWERVE_OFFSETS_M) - 1
-    _favour(model.swerve, left)
+    _favour(model.heads.swerve, left)
     model.reset_memory()
     with torch.no_grad():
         out = model(**inputs)
@@ -172,5 +182,5 @@ def test_the_model_drives_the_shifted_path_its_swerve_head_chooses():
 
 
 def test_the_swerve_head_needs_the_speed_head():
-    with pytest.raises(ValueError, match="plan_swerve_head needs plan_speed_head"):
-        get_config("cpu").replace(plan_swerve_head=True).validate()
+    with pytest.raises(ValueError, match="the swerve head needs the speed head"):
+        HeadsConfig(swerve=True).validate()

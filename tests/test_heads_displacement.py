@@ -6,9 +6,12 @@ import pytest
 import torch
 from model_rig import model_inputs, one_torch_thread  # noqa: F401
 
+from bridgead.heads.config import HeadsConfig
+from bridgead.heads.displacement import GATE_M, DisplacementTracker, displacement_velocity
+from bridgead.heads.loading import ModelWithHeads
+from bridgead.heads.stage import PlanHeads
 from bridgead.model.bridgead import BridgeAD
 from bridgead.model.config import get_config
-from bridgead.model.displacement import GATE_M, DisplacementTracker, displacement_velocity
 
 
 def pose(x: float, y: float, yaw: float) -> torch.Tensor:
@@ -65,14 +68,13 @@ def test_a_reset_stream_starts_again_and_the_other_goes_on():
     assert tracker.state is None
 
 
-def test_the_model_gives_its_heads_displacement_velocities_from_the_second_frame():
-    cfg = get_config("cpu").replace(plan_speed_head=True, plan_speed_capped_head=True,
-                                    plan_head_track_velocity=True)
+def test_the_stage_gives_its_heads_displacement_velocities_from_the_second_frame():
+    cfg = get_config("cpu")
     torch.manual_seed(0)
-    model = BridgeAD(cfg).eval()
+    heads = PlanHeads(HeadsConfig(speed=True, gate=True, track_velocity=True), cfg)
+    model = ModelWithHeads(BridgeAD(cfg), heads).eval()
     seen = []
-    model.speed_profile_capped.register_forward_hook(
-        lambda _m, _a, kwargs, _o: seen.append(kwargs["agent_tracked"].clone()), with_kwargs=True)
+    heads.gate.register_forward_hook(lambda _m, args, _o: seen.append(args[0].agent_tracked.clone()))
     with torch.no_grad():
         for frame in range(2):
             out = model(**model_inputs(cfg, batch=2, frame=frame))
