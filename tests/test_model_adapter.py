@@ -48,14 +48,41 @@ def test_threshold_filters_aux():
 
 
 def test_a_swerve_keep_margin_overrides_the_checkpoint_s_and_needs_a_swerve_head():
-    from bridgead.adapter import DEFAULT_CHECKPOINT
-    from bridgead.model.checkpoint import load_checkpoint
-    shipped = load_checkpoint(DEFAULT_CHECKPOINT)[0].config.plan_swerve_keep_margin
-    planner = BridgeADPlanner(swerve_keep_margin=shipped + 2.0)
-    assert planner.model.swerve.keep_margin == shipped + 2.0 == planner.config.plan_swerve_keep_margin
-    assert BridgeADPlanner().model.swerve.keep_margin == shipped
-    with pytest.raises(ValueError, match="has no swerve head"):
+    shipped = BridgeADPlanner()
+    assert shipped.model.heads.keep_margin == 2.0 == shipped.model.heads.config.swerve_keep_margin
+    planner = BridgeADPlanner(swerve_keep_margin=4.0)
+    assert planner.model.heads.keep_margin == 4.0
+    assert planner.model.heads.config.swerve_keep_margin == 2.0   # a run-time option: config unchanged
+    with pytest.raises(ValueError, match="no heads"):
         make(swerve_keep_margin=1.0)
+    with pytest.raises(ValueError, match="runs no swerve head"):
+        BridgeADPlanner(swerve_keep_margin=1.0, heads=["speed", "gate"])
+
+
+def test_the_heads_option_chooses_the_heads_that_run():
+    assert BridgeADPlanner().model.heads.config.names == ("speed", "gate", "swerve")      # all
+    assert BridgeADPlanner(heads="none").model.heads is None
+    assert BridgeADPlanner(heads=["speed", "swerve"]).model.heads.config.names == ("speed", "swerve")
+    for bad, message in ((["speed", "brake"], "unknown head.*'brake'"), (["gate"], "gate needs speed"),
+                         ("some", "heads must be 'all', 'none'"), (["speed", "speed"], "twice")):
+        with pytest.raises(ValueError, match=message):
+            BridgeADPlanner(heads=bad)
+    with pytest.raises(ValueError, match="an untrained model has no heads"):
+        make(heads=["speed"])
+
+
+def test_a_head_the_checkpoint_lacks_is_refused(tmp_path):
+    from bridgead.heads.config import HeadsConfig
+    from bridgead.heads.loading import save_model_with_heads
+    from bridgead.heads.stage import PlanHeads
+    from bridgead.model.bridgead import BridgeAD
+
+    cfg = get_config("cpu")
+    path = save_model_with_heads(tmp_path / "speed.pt", BridgeAD(cfg),
+                                 PlanHeads(HeadsConfig(speed=True, hidden=cfg.embed_dims), cfg))
+    assert BridgeADPlanner(checkpoint=path).model.heads.config.names == ("speed",)
+    with pytest.raises(ValueError, match=r"speed.pt has no gate head \(it has: speed\)"):
+        BridgeADPlanner(checkpoint=path, heads=["speed", "gate"])
 
 
 def test_reproducible_and_reset_clears_memory():

@@ -58,12 +58,11 @@ def test_adapter_runs_an_ablation_checkpoint_under_its_base_config_name(tmp_path
 
 
 def test_adapter_runs_a_checkpoint_with_other_planning_options_under_the_cpu_name(tmp_path):
-    cfg = get_config("cpu").replace(plan_clearance_brake=True, plan_score_loss="soft", agent_topk=5)
+    cfg = get_config("cpu").replace(plan_cruise_prior=False, agent_topk=5)
     path = save_checkpoint(tmp_path / "variant.pt", BridgeAD(cfg), {})
     planner = BridgeADPlanner(checkpoint=path, config="cpu")
-    assert planner.config.plan_clearance_brake and planner.config.agent_topk == 5
-    assert planner.model.brake is not None
-    with pytest.raises(ValueError, match="plan_clearance_brake: expected False"):
+    assert not planner.config.plan_cruise_prior and planner.config.agent_topk == 5
+    with pytest.raises(ValueError, match="agent_topk: expected 10"):
         BridgeADPlanner(checkpoint=path, config=get_config("cpu"))       # a config object must match
     sized = save_checkpoint(tmp_path / "sized.pt", BridgeAD(cfg.replace(plan_modes=4)), {})
     with pytest.raises(ValueError, match="plan_modes"):
@@ -129,3 +128,88 @@ def test_backbone_names_and_shapes_follow_torchvision():
     assert tuple(r50["layer2.0.conv2.weight"].shape) == (128, 128, 3, 3)
     assert tuple(r50["layer4.2.conv3.weight"].shape) == (2048, 512, 1, 1)
     assert "layer4.2.bn3.num_batches_tracked" in r50 and len(r50) == 320 - 2   # torchvision's 320 less fc
+
+
+# --- the heads in the checkpoint: the new layout, and the one conversion from version 1 ------
+def _with_heads(cfg, seed: int = 4):
+    from bridgead.heads.config import HeadsConfig
+    from bridgead.heads.stage import PlanHeads
+
+    torch.manual_seed(seed)
+    heads = PlanHeads(HeadsConfig(speed=True, gate=True, swerve=True, track_velocity=True,
+                                  hidden=cfg.embed_dims, swerve_keep_margin=0.25), cfg)
+    with torch.no_grad():
+        for p in heads.parameters():                  # no zero last layers: every head acts
+            p.add_(0.05 * torch.randn_like(p))
+    return BridgeAD(cfg).eval(), heads.eval()
+
+
+def test_a_model_with_heads_round_trips_in_the_new_layout(tmp_path):
+    from bridgead.heads.loading import ModelWithHeads, load_model_with_heads, save_model_with_heads
+    from bridgead.model.checkpoint import VERSION
+
+    model, heads = _with_heads(CFG)
+    path = save_model_with_heads(tmp_path / "heads.pt", model, heads, {"note": "heads"})
+    raw = torch.load(path, weights_only=True)
+    assert raw["version"] == VERSION == 2 and raw["heads"]["config"]["swerve"] is True
+    assert not any(k.startswith(("speed", "gate", "swerve")) for k in raw["model"])
+    assert not any(k.startswith("plan_s") for k in raw["config"])
+    loaded, meta = load_model_with_heads(path, CFG)
+    assert meta == {"note": "heads"} and loaded.heads.config == heads.config
+    assert loaded.heads.keep_margin == 0.25
+    original = ModelWithHeads(model, heads)
+    with torch.no_grad():
+        for frame in range(2):
+            x = model_inputs(CFG, frame=frame)
+            a, b = original(**x), loaded(**x)
+            assert torch.equal(a["plan"], b["plan"]) and torch.equal(a["plan_path"], b["plan_path"])
+    # the paper's model alone from the same file: load_checkpoint, or heads "none"
+    assert load_checkpoint(path, CFG)[0].state_dict().keys() == model.state_dict().keys()
+    assert load_model_with_heads(path, CFG, heads="none")[0].heads is None
+    partial = load_model_with_heads(path, CFG, heads=["speed"])[0].heads
+    assert partial.gate is None and partial.swerve is None and partial.speed is not None
+
+
+def _v1_record(tmp_path, name: str, **old_fields) -> str:
+    """The shipped version-1 checkpoint's dict with some of its old fields changed, saved."""
+    from bridgead.adapter import DEFAULT_CHECKPOINT
+
+    raw = torch.load(DEFAULT_CHECKPOINT, weights_only=True)
+    raw["config"].update(old_fields)
+    path = tmp_path / name
+    torch.save(raw, path)
+    return path
+
+
+def test_the_shipped_version_1_checkpoint_loads_through_the_conversion():
+    from bridgead.adapter import DEFAULT_CHECKPOINT
+    from bridgead.heads.loading import checkpoint_heads
+    from bridgead.model.checkpoint import read_checkpoint
+
+    assert torch.load(DEFAULT_CHECKPOINT, weights_only=True)["version"] == 1       # the file stays as shipped
+    data = read_checkpoint(DEFAULT_CHECKPOINT)
+    assert data["version"] == 2
+    assert not any(k.startswith(("plan_speed", "plan_swerve", "plan_clearance", "plan_score", "plan_limit",
+                                 "plan_head")) for k in data["config"])
+    assert "plan_speed" not in data["config"]["loss_weights"]
+    heads = checkpoint_heads(data, "shipped")
+    assert heads.names == ("speed", "gate", "swerve") and heads.track_velocity
+    assert heads.swerve_keep_margin == 2.0 and heads.hidden == data["config"]["embed_dims"]
+    assert {k.split(".")[0] for k in data["heads"]["state"]} == {"speed", "gate", "swerve"}
+    assert not any(k.startswith(("speed_profile", "swerve")) for k in data["model"])
+
+
+@pytest.mark.parametrize("fields, named", [
+    ({"plan_clearance_brake": True}, "the clearance brake"),
+    ({"plan_clearance_score": True}, "the clearance score"),
+    ({"plan_limit_gate": False}, "the limit head"),
+    ({"plan_score_loss": "soft"}, "'soft' plan-score loss"),
+])
+def test_a_version_1_checkpoint_of_a_deleted_experiment_is_refused_by_name(tmp_path, fields, named):
+    from bridgead.heads.loading import load_model_with_heads
+
+    path = _v1_record(tmp_path, "old.pt", **fields)
+    with pytest.raises(ValueError, match=f"{named}.*deleted after commit fc8d675"):
+        load_model_with_heads(path)
+    with pytest.raises(ValueError, match=named):
+        load_checkpoint(path)

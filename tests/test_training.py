@@ -198,51 +198,46 @@ def test_config_overrides_reach_the_saved_config_and_define_the_run(tmp_path):
     from bridgead.training import TrainOptions
     from campaigns.cli.train import parse_overrides
 
-    assert parse_overrides(["plan_score_loss=soft", "plan_clearance_score=true", "agent_topk=5",
-                            "plan_score_temperature=0.25"]) == {
-        "plan_score_loss": "soft", "plan_clearance_score": True, "agent_topk": 5,
-        "plan_score_temperature": 0.25}
+    assert parse_overrides(["mot2plan=false", "agent_topk=5", "dropout=0.25", "name=x"]) == {
+        "mot2plan": False, "agent_topk": 5, "dropout": 0.25, "name": "x"}
     with pytest.raises(ValueError, match="FIELD=VALUE"):
-        parse_overrides(["plan_score_loss"])
+        parse_overrides(["agent_topk"])
     data = tiny_dataset()
     init = stage1_path(tiny_checkpoint())
-    soft = tmp_path / "soft.pt"
-    train(tiny_train_options(data, soft, init=init, stage2_steps=1,
-                             config_overrides={"plan_score_loss": "soft", "plan_clearance_score": True,
-                                               "loss_weights.plan_cls": 2}))
-    model, _ = load_checkpoint(soft, None, "cpu")
-    assert model.config.plan_score_loss == "soft" and model.clearance is not None
+    varied = tmp_path / "varied.pt"
+    train(tiny_train_options(data, varied, init=init, stage2_steps=1,
+                             config_overrides={"agent_topk": 5, "loss_weights.plan_cls": 2}))
+    model, _ = load_checkpoint(varied, None, "cpu")
+    assert model.config.agent_topk == 5
     assert model.config.loss_weights.plan_cls == 2.0 and model.config.loss_weights.plan_reg == 1.0
+    assert read_checkpoint(varied)["heads"] is None                 # the trainer fits the paper's model
     cut = tmp_path / "cut.pt"
     train(tiny_train_options(data, cut, init=init, stage2_steps=2, checkpoint_every=1, time_limit_s=1e-6,
-                             config_overrides={"plan_score_loss": "soft"}))
+                             config_overrides={"agent_topk": 5}))
     with pytest.raises(ValueError, match="other options"):
         train(tiny_train_options(data, cut, init=init, stage2_steps=2, checkpoint_every=1))
-    for bad, message in (({"plan_score_loss": "hinge"}, "plan_score_loss"),
+    for bad, message in (({"backbone_block": "hinge"}, "backbone_block"),
                          ({"stage": 1}, "cannot be set"), ({"no_such_field": 1}, "cannot be set"),
-                         ({"plan_clearance_score": "yes"}, "of type bool"),
+                         ({"plan_clearance_score": True}, "cannot be set"),
+                         ({"mot2plan": "yes"}, "of type bool"),
                          ({"agent_topk": 2.5}, "of type int"),
                          ({"loss_weights.nope": 1.0}, "does not exist"),
                          ({"loss_weights.plan_cls": -1.0}, "number >= 0"),
                          ({"loss_weights.plan_cls": True}, "number >= 0")):
         with pytest.raises(ValueError, match=message):
-            TrainOptions(data=data, out=soft, config_overrides=bad)
+            TrainOptions(data=data, out=varied, config_overrides=bad)
 
 
 def test_train_only_updates_the_named_parameters_and_nothing_else(tmp_path):
     data = tiny_dataset()
     init = stage1_path(tiny_checkpoint())
     out = tmp_path / "only.pt"
-    clearance = {"plan_clearance_score": True}
-    train(tiny_train_options(data, out, init=init, stage2_steps=2, config_overrides=clearance,
-                             trainable=("clearance", "planning.head.score")))
+    train(tiny_train_options(data, out, init=init, stage2_steps=2, trainable=("planning.head.score",)))
     before, after = read_checkpoint(init)["model"], read_checkpoint(out)["model"]
     changed = {k for k in before if not torch.equal(before[k], after[k])}
     assert changed and all(k.startswith("planning.head.score") for k in changed)
     # Frozen batch norms keep their running statistics.
     assert not any("running_mean" in k for k in changed)
-    assert not any(k.startswith("clearance.") for k in before)
-    assert float(after["clearance.net.3.weight"].abs().sum()) > 0     # the new head did train
     with pytest.raises(ValueError, match="matches no parameter"):
         train(tiny_train_options(data, tmp_path / "bad.pt", init=init, stage2_steps=1, trainable=("nope",)))
     with pytest.raises(ValueError, match="no trainable parameter reaches the loss"):
@@ -255,13 +250,13 @@ def test_lr_scale_multiplies_the_learning_rate_of_the_named_parameters(tmp_path)
     from bridgead.training.trainer import build_model, param_groups
     from campaigns.cli.train import parse_lr_scales
 
-    assert parse_lr_scales(["clearance=10", "planning.head.score=0.5"]) == {
-        "clearance": 10.0, "planning.head.score": 0.5}
-    for bad in ("clearance", "=3", "clearance=fast"):
+    assert parse_lr_scales(["planning.head=10", "planning.head.score=0.5"]) == {
+        "planning.head": 10.0, "planning.head.score": 0.5}
+    for bad in ("planning", "=3", "planning=fast"):
         with pytest.raises(ValueError, match="PREFIX=FACTOR"):
             parse_lr_scales([bad])
     data = tiny_dataset()
-    for bad in ({"clearance": 0.0}, {"clearance": -1.0}, {"": 2.0}):
+    for bad in ({"planning": 0.0}, {"planning": -1.0}, {"": 2.0}):
         with pytest.raises(ValueError, match="lr-scale"):
             TrainOptions(data=data, out=tmp_path / "x.pt", lr_scales=bad)
     from bridgead.model.config import get_config

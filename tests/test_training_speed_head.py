@@ -1,4 +1,4 @@
-"""`bridgead train-speed-head`: cached inputs of a frozen model, the fit, the checkpoint, refusals."""
+"""`bridgead train-speed-head`: cached inputs of a frozen model, the heads' fit, the checkpoint, refusals."""
 
 import json
 import warnings
@@ -9,9 +9,9 @@ import pytest
 import torch
 from pipeline_data import tiny_checkpoint, tiny_dataset
 
-from bridgead.model.checkpoint import load_checkpoint, read_checkpoint
+from bridgead.heads.loading import load_model_with_heads
+from bridgead.model.checkpoint import read_checkpoint
 from bridgead.training.speed_head import (
-    HEAD_PREFIXES,
     INPUT_KEYS,
     MAP_KEYS,
     TRACK_KEYS,
@@ -48,37 +48,39 @@ def _first_frame_through(model, pipeline) -> dict:
                                        "cpu")[0])
 
 
-def test_the_head_is_fitted_on_the_frozen_model_and_the_rest_is_unchanged(pipeline, tmp_path):
+def test_the_heads_are_fitted_on_the_frozen_model_and_the_rest_is_unchanged(pipeline, tmp_path):
     data, ckpt = pipeline
-    opts = _options(pipeline, tmp_path)
+    opts = _options(pipeline, tmp_path)                      # the default --target gate
     before = ckpt.read_bytes()
     summary = train_speed_head(opts, progress=False)
     assert ckpt.read_bytes() == before                                       # the input is never modified
     assert summary["frames"] == 12 and summary["loss_end"] < summary["loss_start"]
-    model, meta = load_checkpoint(opts.out)
-    frozen, _ = load_checkpoint(ckpt)
-    assert model.config.plan_speed_head and model.config.plan_speed_capped_head     # --target both
-    assert [(f["head"], f["target"]) for f in summary["fits"]] == [("speed_profile", "expert"),
-                                                                    ("speed_profile_capped", "limit")]
+    assert [(f["head"], f["target"]) for f in summary["fits"]] == [("speed", "speed"), ("gate", "gate")]
+    assert all(np.isfinite([f["loss_start"], f["loss_end"]]).all() for f in summary["fits"])
+    model, meta = load_model_with_heads(opts.out)
+    assert model.heads.config.names == ("speed", "gate") and not model.heads.config.track_velocity
     assert meta["speed_head"]["checkpoint_sha256"] == summary["checkpoint_sha256"]
-    frozen_state = frozen.state_dict()
-    for key, value in model.state_dict().items():
-        if not key.startswith(HEAD_PREFIXES):
-            assert torch.equal(value, frozen_state[key]), key
-    # Same seed, same cache: the same head (and the cache was reused, not recomputed).
+    written, frozen = read_checkpoint(opts.out), read_checkpoint(ckpt)
+    assert written["version"] == 2 and frozen["heads"] is None
+    assert written["model"].keys() == frozen["model"].keys()
+    assert all(torch.equal(v, frozen["model"][k]) for k, v in written["model"].items())
+    out = _first_frame_through(model, pipeline)
+    assert torch.isfinite(out["plan"]).all()
+    assert bool((out["plan_progress"] <= out["plan_progress_speed"] + 1e-5).all())
+    # Same seed, same cache: the same heads (and the cache was reused, not recomputed).
     cached = sorted((opts.cache).rglob("*.npz"))
     assert len(cached) == 2
     stamps = [p.stat().st_mtime_ns for p in cached]
     again = train_speed_head(_options(pipeline, tmp_path, out=tmp_path / "again.pt"), progress=False)
     assert [p.stat().st_mtime_ns for p in cached] == stamps
     assert again["loss_end"] == summary["loss_end"]
-    a = read_checkpoint(opts.out)["model"]
-    b = read_checkpoint(tmp_path / "again.pt")["model"]
-    assert all(torch.equal(a[k], b[k]) for k in a if k.startswith(HEAD_PREFIXES))
-    # Refitting a model that has a head already starts from a fresh head: the same result.
+    a = written["heads"]["state"]
+    b = read_checkpoint(tmp_path / "again.pt")["heads"]["state"]
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    # Refitting a model that has heads already starts from fresh heads: the same result.
     refit = train_speed_head(_options(pipeline, tmp_path, checkpoint=opts.out, out=tmp_path / "refit.pt"),
                              progress=False)
-    c = read_checkpoint(tmp_path / "refit.pt")["model"]
+    c = read_checkpoint(tmp_path / "refit.pt")["heads"]["state"]
     assert refit["loss_end"] == summary["loss_end"]
     assert all(torch.equal(a[k], c[k]) for k in a)
 
@@ -86,12 +88,12 @@ def test_the_head_is_fitted_on_the_frozen_model_and_the_rest_is_unchanged(pipeli
 def test_cached_inputs_are_what_the_model_gives_its_own_head(pipeline, tmp_path):
     """The cache holds, frame by frame, exactly what a model with the head feeds it."""
     arrays, _ = collect(_options(pipeline, tmp_path), progress=False)
-    opts = _options(pipeline, tmp_path)
+    opts = _options(pipeline, tmp_path, target="speed", steps=2)
     train_speed_head(opts, progress=False)
-    model, _ = load_checkpoint(opts.out)
+    model, _ = load_model_with_heads(opts.out)
+    assert model.heads.config.names == ("speed",)
     seen = {}
-    model.speed_profile.register_forward_hook(lambda _m, _a, kwargs, _o: seen.update(kwargs),
-                                              with_kwargs=True)
+    model.heads.speed.register_forward_hook(lambda _m, args, _o: seen.update(vars(args[0])))
     _first_frame_through(model, pipeline)
     for key in INPUT_KEYS:
         assert np.allclose(seen[key][0].numpy(), arrays[key][0], atol=1e-5), key
@@ -115,7 +117,7 @@ def test_bad_options_are_refused_before_anything_is_written(pipeline, tmp_path, 
         _options(pipeline, tmp_path, out=ckpt).validate()
     with pytest.raises(ValueError, match="steps"):
         _options(pipeline, tmp_path, steps=0).validate()
-    with pytest.raises(ValueError, match="target must be one of both, gate, capped, expert"):
+    with pytest.raises(ValueError, match="target must be one of speed, gate, swerve"):
         _options(pipeline, tmp_path, target="oracle").validate()
     with pytest.raises(ValueError, match="keep margin nan must be a finite number"):
         _options(pipeline, tmp_path, target="swerve", keep_margin=float("nan")).validate()
@@ -140,57 +142,20 @@ def test_the_command_writes_the_checkpoint_and_a_json_summary(pipeline, tmp_path
                    "--threads", "1", "--json"])
     assert rc == 0
     summary = json.loads(capsys.readouterr().out)
-    assert summary["steps"] == 5 and Path(summary["out"]).exists() and summary["target"] == "both"
+    assert summary["steps"] == 5 and Path(summary["out"]).exists() and summary["target"] == "gate"
     assert (tmp_path / "cli.pt.speed-cache").is_dir()
 
 
 def test_capped_targets_are_at_most_the_experts_distance_on_generated_scenes(pipeline, tmp_path):
     """On real generated scenes the capped target never exceeds the expert's distance and
     never decreases; the expert target is the expert's distance."""
-    from bridgead.model.speed_profile import arc_lengths
+    from bridgead.heads.path_frame import arc_lengths
 
     arrays, _ = collect(_options(pipeline, tmp_path), progress=False)
     want = arc_lengths(torch.as_tensor(arrays["ego_future"])).numpy()
     assert np.allclose(arrays["target_expert"], want, atol=1e-4)
     assert np.all(arrays["target_capped"] <= arrays["target_expert"] + 1e-4)
     assert np.all(np.diff(arrays["target_capped"], axis=1) >= -1e-4)
-
-
-def test_one_head_on_either_target_or_the_speed_head_and_the_limit_head(pipeline, tmp_path):
-    one = {}
-    for target in ("expert", "capped"):
-        out = tmp_path / f"{target}.pt"
-        summary = train_speed_head(_options(pipeline, tmp_path, out=out, target=target), progress=False)
-        model, _ = load_checkpoint(out)
-        assert model.config.plan_speed_head and not model.config.plan_speed_capped_head
-        assert [f["target"] for f in summary["fits"]] == [target]
-        one[target] = read_checkpoint(out)["model"]
-    assert any(not torch.equal(one["expert"][k], one["capped"][k]) for k in one["expert"])
-    summary = train_speed_head(_options(pipeline, tmp_path), progress=False)
-    both = read_checkpoint(tmp_path / "speed.pt")["model"]
-    # `both`: the speed head is the expert-target fit (same seed, same minibatches) ...
-    for key, value in one["expert"].items():
-        if key.startswith("speed_profile."):
-            assert torch.equal(both[key], value), key
-    # ... and the limit head learnt from its own start (100 m everywhere): its loss over every
-    # cached frame is lower than the untrained head's (minibatches of 8 from 12 frames hold
-    # the few binding frames only now and then, so the per-step losses are not compared).
-    from bridgead.model.speed_profile import ClearanceLimitHead, limit_loss
-
-    assert summary["fits"][1]["head"] == "speed_profile_capped"
-    arrays, _ = collect(_options(pipeline, tmp_path), progress=False)
-    inputs = {k: torch.as_tensor(arrays[k]) for k in INPUT_KEYS}
-    inputs = {k: v.float() if v.is_floating_point() else v for k, v in inputs.items()}
-    model, _ = load_checkpoint(tmp_path / "speed.pt")
-    fresh = ClearanceLimitHead(model.config.t_plan, model.config.num_classes, model.config.num_commands,
-                               model.config.embed_dims)
-
-    def loss(head) -> float:
-        with torch.no_grad():
-            return float(limit_loss(head(**inputs), torch.as_tensor(arrays["target_capped"]),
-                                    torch.as_tensor(arrays["target_expert"]),
-                                    torch.as_tensor(arrays["ego_future_valid"])))
-    assert loss(model.speed_profile_capped) < loss(fresh)
 
 
 def test_a_cache_file_written_before_an_input_was_added_is_recomputed(pipeline, tmp_path):
@@ -207,13 +172,12 @@ def test_a_cache_file_written_before_an_input_was_added_is_recomputed(pipeline, 
     assert np.array_equal(again["agent_size"], first["agent_size"])
 
 
-def test_with_track_velocity_both_heads_read_the_tracked_velocities(pipeline, tmp_path):
+def test_with_track_velocity_the_heads_read_the_tracked_velocities(pipeline, tmp_path):
     opts = _options(pipeline, tmp_path, track_velocity=True)
     summary = train_speed_head(opts, progress=False)
     assert summary["track_velocity"] and summary["loss_end"] < summary["loss_start"]
-    model, _ = load_checkpoint(opts.out)
-    assert model.config.plan_head_track_velocity
-    assert model.speed_profile.track_velocity and model.speed_profile_capped.track_velocity
+    model, _ = load_model_with_heads(opts.out)
+    assert model.heads.config.track_velocity and model.heads.displacement is not None
     # The displacement velocities derived from the cache and the shards' poses are those the
     # model computes for its heads when it plays the scene.
     arrays, _ = collect(opts, progress=False)
@@ -221,8 +185,7 @@ def test_with_track_velocity_both_heads_read_the_tracked_velocities(pipeline, tm
     from bridgead.data.stream import SceneDataset
 
     seen = []
-    model.speed_profile.register_forward_hook(lambda _m, _a, kwargs, _o: seen.append(kwargs),
-                                              with_kwargs=True)
+    model.heads.speed.register_forward_hook(lambda _m, args, _o: seen.append(vars(args[0])))
     cfg = model.config
     model.reset_memory()
     with torch.no_grad():
@@ -236,21 +199,6 @@ def test_with_track_velocity_both_heads_read_the_tracked_velocities(pipeline, tm
             assert np.allclose(kwargs[key][0].numpy(), arrays[key][i], atol=1e-5), (i, key)
 
 
-def test_target_gate_fits_the_gate_head_in_the_limit_head_s_place(pipeline, tmp_path):
-    opts = _options(pipeline, tmp_path, target="gate")
-    summary = train_speed_head(opts, progress=False)
-    assert [(f["head"], f["target"]) for f in summary["fits"]] == [("speed_profile", "expert"),
-                                                                    ("speed_profile_capped", "gate")]
-    assert all(np.isfinite([f["loss_start"], f["loss_end"]]).all() for f in summary["fits"])
-    model, _ = load_checkpoint(opts.out)
-    from bridgead.model.speed_profile import BlockingGateHead
-
-    assert model.config.plan_limit_gate and isinstance(model.speed_profile_capped, BlockingGateHead)
-    out = _first_frame_through(model, pipeline)
-    assert torch.isfinite(out["plan"]).all()
-    assert bool((out["plan_progress"] <= out["plan_progress_expert"] + 1e-5).all())
-
-
 def test_target_swerve_fits_only_the_swerve_head_beside_the_checkpoint_s_heads(pipeline, tmp_path):
     first = _options(pipeline, tmp_path, target="gate", track_velocity=True)
     train_speed_head(first, progress=False)
@@ -261,18 +209,20 @@ def test_target_swerve_fits_only_the_swerve_head_beside_the_checkpoint_s_heads(p
     assert summary["keep_margin"] == 0.5
     assert summary["track_velocity"]                       # what the checkpoint's heads read
     assert summary["loss_end"] < summary["loss_start"]
-    model, _ = load_checkpoint(opts.out)
-    base, _ = load_checkpoint(first.out)
-    assert model.config.plan_swerve_head and model.config.plan_limit_gate and model.swerve.track_velocity
-    assert model.config.plan_swerve_keep_margin == model.swerve.keep_margin == 0.5
-    base_state = base.state_dict()
-    for key, value in model.state_dict().items():          # the gate and speed heads are kept
+    model, _ = load_model_with_heads(opts.out)
+    heads = model.heads.config
+    assert heads.names == ("speed", "gate", "swerve") and heads.track_velocity
+    assert heads.swerve_keep_margin == model.heads.keep_margin == 0.5
+    base = read_checkpoint(first.out)
+    written = read_checkpoint(opts.out)
+    assert all(torch.equal(v, base["model"][k]) for k, v in written["model"].items())
+    for key, value in written["heads"]["state"].items():          # the gate and speed heads are kept
         if not key.startswith("swerve."):
-            assert torch.equal(value, base_state[key]), key
+            assert torch.equal(value, base["heads"]["state"][key]), key
     # The cached map inputs are what the model gives its swerve head.
     arrays, _ = collect(opts, progress=False)
     seen = {}
-    model.swerve.register_forward_hook(lambda _m, _a, kwargs, _o: seen.update(kwargs), with_kwargs=True)
+    model.heads.swerve.register_forward_hook(lambda _m, args, _o: seen.update(vars(args[0])))
     out = _first_frame_through(model, pipeline)
     for key in MAP_KEYS:
         assert np.allclose(seen[key][0].numpy(), arrays[key][0], atol=1e-5), key
