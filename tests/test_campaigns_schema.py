@@ -158,3 +158,46 @@ def test_cli_rejects_bad_overrides_with_exit_2_and_writes_nothing(tmp_path, opti
 def test_safety_override_replaces_the_files_layer():
     c = parse_campaign(GOOD, "c.yaml").with_overrides(safety="rescore")
     assert c.safety.name == "rescore" and c.planner.name == "expert"
+
+
+def test_bridgead_planner_block_takes_a_heads_choice():
+    def heads(value: str):
+        return parse_campaign(GOOD.replace("{name: expert}", f"{{name: bridgead, heads: {value}}}"),
+                              "c.yaml").planner.heads
+    assert heads("all") == "all" and heads("none") == "none" and heads("[speed, gate]") == ["speed", "gate"]
+    assert parse_campaign(GOOD.replace("{name: expert}", "{name: bridgead}"), "c.yaml").planner.heads is None
+    for bad, message in (("[speed, wings]", "unknown head(s) 'wings'"), ("[swerve]", "swerve needs speed"),
+                         ("some", "heads")):
+        assert message in _error(GOOD.replace("{name: expert}", f"{{name: bridgead, heads: {bad}}}"))
+    assert "heads is an option of planner 'bridgead'" in _error(GOOD.replace("{name: expert}",
+                                                                             "{name: expert, heads: none}"))
+
+
+def test_a_bad_heads_choice_stops_bridgead_run_before_anything_is_written(tmp_path, capsys):
+    import torch
+
+    from bridgead.model.bridgead import BridgeAD
+    from bridgead.model.checkpoint import save_checkpoint
+    from bridgead.model.config import get_config
+    from campaigns.cli.main import main as cli_main
+    from campaigns.planners.bridgead_planner import unavailable_reason
+
+    torch.manual_seed(0)
+    small = get_config("cpu", image_height=64, image_width=128)
+    plain = save_checkpoint(tmp_path / "plain.pt", BridgeAD(small))
+    for name, planner, message in (
+            ("unknown", "{name: bridgead, heads: [speed, wings]}", "unknown head(s) 'wings'"),
+            ("lacking", f"{{name: bridgead, checkpoint: {plain}, heads: [speed]}}",
+             f"heads: checkpoint {plain} has no speed head (it has: no heads)")):
+        campaign = tmp_path / f"{name}.yaml"
+        campaign.write_text(GOOD.replace("{name: expert}", planner))
+        out = tmp_path / f"out-{name}"
+        assert cli_main(["run", str(campaign), "--out", str(out)]) == 2
+        assert message in capsys.readouterr().err
+        assert not out.exists()
+    # the shipped checkpoint has all three; "none" needs none of them
+    assert unavailable_reason({"name": "bridgead", "heads": ["speed", "gate", "swerve"]}) is None
+    assert unavailable_reason({"name": "bridgead", "checkpoint": str(plain), "heads": "none"}) is None
+    assert unavailable_reason({"name": "bridgead", "heads": ["speed"]}) is None
+    assert "have no swerve head" in unavailable_reason({"name": "bridgead", "heads": ["speed"],
+                                                        "swerve_keep_margin": 1.0})
