@@ -208,6 +208,11 @@ def test_eval_openloop_takes_a_swerve_keep_margin_in_place_of_the_checkpoint_s(c
     assert main(["eval-openloop", "--data", str(data), "--checkpoint", str(tiny_checkpoint()),
                  "--swerve-keep-margin", "1", "--json"]) == 2
     assert "has no swerve head" in capsys.readouterr().err
+    # so is a heads choice naming an unknown head, or one the checkpoint lacks
+    for heads, message in (("speed,wings", "unknown head(s) 'wings'"), ("speed", "has no speed head")):
+        assert main(["eval-openloop", "--data", str(data), "--checkpoint", str(tiny_checkpoint()),
+                     "--heads", heads, "--json"]) == 2
+        assert message in capsys.readouterr().err
 
 
 def test_eval_openloop_takes_several_directories_as_one_split(tmp_path, capsys):
