@@ -21,6 +21,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", default="cpu", help="model configuration: cpu | paper")
     parser.add_argument("--device", default="cpu", help="torch device, e.g. cpu or cuda")
     parser.add_argument("--threads", type=int, default=1, help="torch CPU threads")
+    parser.add_argument("--heads", default="all",
+                        help="bridgead: the plan-refinement heads that run: all (the checkpoint's), none "
+                             "(the paper's model) or a comma-separated list of speed, gate, swerve")
     parser.add_argument("--planner", default="bridgead",
                         help="planner to serve (default bridgead; any non-privileged campaign planner)")
     parser.add_argument("--lease-ttl", type=float, default=DEFAULT_LEASE_TTL_S,
@@ -35,10 +38,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
 def _build_planner(args: argparse.Namespace):
     if args.planner == "bridgead":
         from bridgead.adapter import BridgeADPlanner
+        from bridgead.heads.config import parse_heads_option
         return BridgeADPlanner(checkpoint=args.checkpoint, config=args.config, device=args.device,
-                               num_threads=args.threads, allow_random_init=args.untrained)
-    if args.checkpoint is not None:
-        raise ValueError(f"--checkpoint applies to the bridgead planner, not {args.planner!r}")
+                               num_threads=args.threads, allow_random_init=args.untrained,
+                               heads=parse_heads_option(args.heads))
+    if args.checkpoint is not None or args.heads != "all":
+        raise ValueError(f"--checkpoint and --heads apply to the bridgead planner, not {args.planner!r}")
     from campaigns.planners import build_planner
     return build_planner({"name": args.planner})
 
