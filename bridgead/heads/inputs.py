@@ -38,9 +38,6 @@ class HeadInputs:
     def replace(self, **changes: torch.Tensor | None) -> HeadInputs:
         return dataclasses.replace(self, **changes)
 
-    def with_path(self, path: torch.Tensor) -> HeadInputs:
-        return dataclasses.replace(self, path=path)
-
 
 AGENT_FIELDS = ("agent_xy", "agent_future", "agent_velocity", "agent_size", "confidence", "classes")
 

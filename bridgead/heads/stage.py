@@ -67,7 +67,7 @@ class PlanHeads(nn.Module):
         lateral = None
         if self.swerve is not None:
             path, lateral = self.swerve(inputs, self.keep_margin)
-            inputs = inputs.with_path(path)
+            inputs = inputs.replace(path=path)
         progress = progress_speed = self.speed(inputs)
         limit = None
         if self.gate is not None:

@@ -11,8 +11,8 @@ Version 1 (the shipped bridgead/checkpoints/bridgead_cpu.pt) kept the heads insi
 model: their switches were `plan_*` fields of the model config and their weights
 `speed_profile.*`, `speed_profile_capped.*`, `swerve.*` of its state. `upgrade_v1` is
 the one conversion from it, and the only place that still names those fields; it
-refuses a checkpoint that used an experiment since deleted (out_notes / docs/experiments.md:
-the code last existed at commit fc8d675).
+refuses a checkpoint that used an experiment since deleted (docs/experiments.md: the code
+last existed at commit fc8d675).
 """
 
 from __future__ import annotations
