@@ -7,15 +7,12 @@ import math
 
 import numpy as np
 
-from bridgead.planar import box_corners as corners_array
-from bridgead.planar import corners_overlap as rectangles_overlap
-
-__all__ = ["bev_corners", "corners_array", "rectangles_overlap", "scale_iou", "yaw_difference"]
+from bridgead.planar import box_corners
 
 
 def bev_corners(x: float, y: float, length: float, width: float, yaw: float) -> np.ndarray:
     """(4, 2) corners of an oriented rectangle centred at (x, y), counter-clockwise."""
-    return corners_array(np.array([x, y]), np.array([length, width]), np.array(yaw))
+    return box_corners(np.array([x, y]), np.array([length, width]), np.array(yaw))
 
 
 def yaw_difference(a: np.ndarray | float, b: np.ndarray | float, period: float = 2 * math.pi) -> np.ndarray:

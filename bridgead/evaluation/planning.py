@@ -23,7 +23,8 @@ import numpy as np
 
 from bridgead.data.cruise import cruise_extrapolation, deviation_from_cruise
 from bridgead.data.format import KeyFrame
-from bridgead.evaluation.boxes import bev_corners, rectangles_overlap
+from bridgead.evaluation.boxes import bev_corners
+from bridgead.planar import corners_overlap
 
 HORIZONS_S = (1, 2, 3)
 STEPS_PER_S = 2
@@ -74,7 +75,7 @@ def collisions(frame: KeyFrame, plan: np.ndarray) -> np.ndarray:
             if math.hypot(ax - cx, ay - cy) > length + frame.gt_boxes[a, 3] + 1.0:
                 continue                                      # too far to touch
             other = bev_corners(ax, ay, frame.gt_boxes[a, 3], frame.gt_boxes[a, 4], agent_yaws[a][t])
-            if rectangles_overlap(ego, other):
+            if corners_overlap(ego, other):
                 hits[t] = True
                 break
     return hits

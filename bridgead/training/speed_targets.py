@@ -23,9 +23,9 @@ import numpy as np
 import torch
 
 from bridgead.data.format import KeyFrame
-from bridgead.evaluation.boxes import corners_array
 from bridgead.evaluation.planning import agent_future_yaws
 from bridgead.heads.path_frame import arc_lengths, drive_along, path_coordinates
+from bridgead.planar import box_corners
 
 LATERAL_MARGIN_M = 0.3     # an agent this close beside the ego's sides blocks its path
 GAP_M = 1.0                # the ego's front stops this far short of a blocking agent
@@ -42,7 +42,7 @@ def _agent_corners(frames: list[KeyFrame], t: int) -> tuple[np.ndarray, np.ndarr
             box = frame.gt_boxes[a]
             yaws = agent_future_yaws(frame, a)[:t]
             size = np.broadcast_to(box[3:5], (t, 2))
-            corners[i, a] = corners_array(frame.gt_future[a, :t], size, yaws)
+            corners[i, a] = box_corners(frame.gt_future[a, :t], size, yaws)
             counts[i, a] = frame.gt_future_valid[a, :t] & (box[0] > 0.0)
     return corners, counts
 
