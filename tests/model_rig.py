@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import pytest
 import torch
 
 from bridgead.interface import CAMERA_NAMES, Command, EgoState, Observation
@@ -66,13 +65,3 @@ def observation(frame: int = 0, size: tuple[int, int] = (704, 256), seed: int = 
     return Observation(timestamp=0.5 * frame, images=images, calibration=calib,
                        ego2world=ego2world(speed * 0.5 * frame), ego_state=ego,
                        route=np.array([[0.0, 0.0], [100.0, 0.0]]), command=Command.STRAIGHT)
-
-
-@pytest.fixture(autouse=True)
-def one_torch_thread():
-    """Model tests run torch on one thread (restored after): on a shared, loaded 2-core machine
-    two OpenMP threads per process oversubscribe the cores and run many times slower."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)

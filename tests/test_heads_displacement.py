@@ -4,7 +4,7 @@ import math
 
 import pytest
 import torch
-from model_rig import model_inputs, one_torch_thread  # noqa: F401
+from model_rig import model_inputs
 
 from bridgead.heads.config import HeadsConfig
 from bridgead.heads.displacement import GATE_M, DisplacementTracker, displacement_velocity

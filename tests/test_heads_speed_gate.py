@@ -3,7 +3,7 @@
 import pytest
 import torch
 import torch.nn.functional as F
-from model_rig import model_inputs, one_torch_thread  # noqa: F401
+from model_rig import model_inputs
 
 from bridgead.heads.config import HeadsConfig
 from bridgead.heads.gate import STOP_GAP_M, GateHead, standing_stop_distance

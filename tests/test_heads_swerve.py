@@ -3,7 +3,7 @@ features, labels from the expert's future, the keep margin, and the head in the 
 
 import pytest
 import torch
-from model_rig import model_inputs, one_torch_thread  # noqa: F401
+from model_rig import model_inputs
 
 from bridgead.heads.config import HeadsConfig
 from bridgead.heads.inputs import HeadInputs

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 import torch
-from model_rig import intrinsics, observation, one_torch_thread  # noqa: F401
+from model_rig import intrinsics, observation
 
 from bridgead.adapter import BridgeADPlanner
 from bridgead.interface import CAMERA_NAMES, Planner

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 import torch
-from model_rig import model_inputs, observation, one_torch_thread  # noqa: F401
+from model_rig import model_inputs, observation
 
 from bridgead.adapter import BridgeADPlanner
 from bridgead.model.bridgead import BridgeAD

@@ -2,7 +2,7 @@
 
 import pytest
 import torch
-from model_rig import model_inputs, observation, one_torch_thread  # noqa: F401
+from model_rig import model_inputs, observation
 
 import bridgead.adapter as adapter_module
 from bridgead.adapter import BridgeADPlanner

@@ -2,7 +2,7 @@
 
 import numpy as np
 import torch
-from model_rig import CAMERA_YAWS_DEG, cam2ego, intrinsics, one_torch_thread  # noqa: F401
+from model_rig import CAMERA_YAWS_DEG, cam2ego, intrinsics
 
 from bridgead.model.deformable import BoxKeypoints, aggregate
 from bridgead.model.geometry import project_points

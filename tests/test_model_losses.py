@@ -4,7 +4,6 @@ import math
 
 import pytest
 import torch
-from model_rig import one_torch_thread  # noqa: F401
 
 from bridgead.model import geometry as geo
 from bridgead.model.config import get_config

@@ -1,7 +1,6 @@
 """The memory queue: FIFO order, age shift, matching by track id (not slot), reset."""
 
 import torch
-from model_rig import one_torch_thread  # noqa: F401
 
 from bridgead.model.memory import MemoryQueue
 

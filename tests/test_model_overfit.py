@@ -1,7 +1,7 @@
 """A tiny overfit: on two synthetic frames the total loss (all four tasks) falls by a large factor."""
 
 import torch
-from model_rig import model_inputs, one_torch_thread  # noqa: F401
+from model_rig import model_inputs
 
 from bridgead.model.bridgead import BridgeAD
 from bridgead.model.config import get_config

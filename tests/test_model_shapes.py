@@ -4,7 +4,7 @@ import io
 
 import pytest
 import torch
-from model_rig import model_inputs, one_torch_thread  # noqa: F401
+from model_rig import model_inputs
 
 from bridgead.model.bridgead import BridgeAD
 from bridgead.model.config import get_config

@@ -1,7 +1,6 @@
 """Step-level interactions mix only matching steps (history-enhanced motion, Mot2Plan)."""
 
 import torch
-from model_rig import one_torch_thread  # noqa: F401
 
 from bridgead.model.config import get_config
 from bridgead.model.memory import MemoryQueue

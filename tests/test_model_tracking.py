@@ -4,7 +4,7 @@ import math
 
 import pytest
 import torch
-from model_rig import model_inputs, one_torch_thread  # noqa: F401
+from model_rig import model_inputs
 
 from bridgead.model import geometry as geo
 from bridgead.model.bridgead import BridgeAD

@@ -3,7 +3,6 @@ and the adapter plans on a real Observation (no simulator stand-ins)."""
 
 import numpy as np
 import torch
-from model_rig import one_torch_thread  # noqa: F401
 
 from bridgead.adapter import BridgeADPlanner
 from bridgead.interface import CAMERA_NAMES
