@@ -50,6 +50,8 @@ class ExpertConfig:
     evasive_change_s: float = 2.1    # s, an evasive swerve (about 5 m/s^2 peak lateral at 3.5 m)
     min_change_m: float = 14.0       # m, shortest lateral manoeuvre
     boundary_clearance: float = 0.15  # m, between ego side and a road boundary
+    road_follow_max_angle_deg: float = 30.0   # an actor heading this close to the road's axis ...
+    road_follow_max_offset: float = 10.0      # m, ... this near the reference line follows the road
     # Costs (units: m/s^2 of braking).
     stop_cost: float = 3.0           # coming to a standstill behind something
     off_lane_cost: float = 0.6       # per lane width away from the reference lane, per plan
@@ -100,17 +102,50 @@ class ExpertPlanner:
         else:  # constant velocity from the ground-truth velocities
             steps = PLAN_DT * np.arange(1, T_MOT + 1)
             fut = now + np.asarray(gt.velocities, dtype=float)[:, None, :] * steps[None, :, None]
-        xy_ego = np.concatenate([now, fut], axis=1)                        # (N, K, 2)
-        xy = ego_to_world(obs.ego2world, xy_ego)
+        xy = ego_to_world(obs.ego2world, np.concatenate([now, fut], axis=1))   # (N, K, 2) world
         s, l = frame.project(xy)                                           # (N, K)
         _, ego_yaw = ego_pose(obs)
         yaw_w = boxes[:, 6] + ego_yaw                                      # (N,)
         dpsi = yaw_w[:, None] - frame.heading(s)                           # (N, K)
+        for n in np.flatnonzero(self._follows_road(dpsi[:, 0], l[:, 0])):
+            s[n], l[n] = self._along_road(frame, xy[n], float(s[n, 0]), float(l[n, 0]))
+            dpsi[n] = dpsi[n, 0]
         half_l, half_w = boxes[:, 3:4] / 2, boxes[:, 4:5] / 2
         along = np.abs(half_l * np.cos(dpsi)) + np.abs(half_w * np.sin(dpsi))
         across = np.abs(half_l * np.sin(dpsi)) + np.abs(half_w * np.cos(dpsi))
         v_along = np.gradient(s, PLAN_DT, axis=1)
         return {"s": s, "l": l, "along": along, "across": across, "v_along": v_along}
+
+    def _follows_road(self, dpsi: np.ndarray, l: np.ndarray) -> np.ndarray:
+        """(N,) bool: the actor is on the road (or its pavements) and heads along it, either
+        way; a careful driver expects such an actor to follow the road through its bends."""
+        c = self.cfg
+        return (np.abs(np.sin(dpsi)) < np.sin(np.radians(c.road_follow_max_angle_deg))) \
+            & (np.abs(l) < c.road_follow_max_offset)
+
+    @staticmethod
+    def _along_road(frame: RouteFrame, xy: np.ndarray, s_a: float, l_a: float
+                    ) -> tuple[np.ndarray, np.ndarray]:
+        """Route coordinates (K,), (K,) of an actor's predicted world track xy (K, 2) from
+        (s_a, l_a), the route coordinates of xy[0], read
+        relative to the road: the displacement from xy[0], split into the road's tangent and
+        normal at the actor's station, is laid along the bending road (arc length along the
+        actor's offset line) instead of along a straight line. A constant-velocity track is
+        a straight line in the world: on a bend, read in the world, an oncoming car in its
+        own lane would cut across the ego's lane within seconds."""
+        h = float(frame.smooth_heading(s_a))
+        d = xy - xy[0]                                                     # (K, 2)
+        tangential = d @ np.array([np.cos(h), np.sin(h)])
+        normal = d @ np.array([-np.sin(h), np.cos(h)])
+        reach = float(np.abs(tangential).max()) * 2.0 + 10.0
+        grid = np.arange(s_a - reach, s_a + reach + 1.0, 1.0)              # 1 m stations
+        pts = frame.position(grid, l_a)
+        # Arc length along the offset line; kept increasing where an offset inside a tight
+        # turn folds (an actor's l there is far from any lane).
+        step = np.maximum(np.linalg.norm(np.diff(pts, axis=0), axis=1), 0.1)
+        arc = np.concatenate([[0.0], np.cumsum(step)])
+        arc_a = float(np.interp(s_a, grid, arc))
+        return np.interp(arc_a + tangential, arc, grid), l_a + normal
 
     def _boundaries(self, obs: Observation) -> np.ndarray | None:
         """Road-boundary segments (M, 2, 2) in the world frame."""

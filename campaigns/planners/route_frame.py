@@ -1,7 +1,8 @@
 """Route-relative coordinates on a polyline: what a planner can do with Observation.route.
 
 RouteFrame(points (P, 2)) gives arc length s (m, 0 at the first point), lateral offset l
-(m, left positive), positions and headings, vectorised over numpy arrays.
+(m, left positive), positions and headings (per segment, or continuous: smooth_heading),
+vectorised over numpy arrays.
 """
 
 from __future__ import annotations
@@ -56,6 +57,13 @@ class RouteFrame:
         i, _ = self._locate(np.asarray(s, dtype=float))
         d = self._dir[i]
         return np.arctan2(d[..., 1], d[..., 0])
+
+    def smooth_heading(self, s: np.ndarray | float) -> np.ndarray:
+        """Heading (rad) interpolated between segment midpoints: continuous in s, unlike
+        heading(), whose per-segment steps tilt a tangent by up to one vertex's turn."""
+        mid = 0.5 * (self.s[:-1] + self.s[1:])
+        seg = np.unwrap(np.arctan2(self._dir[:, 1], self._dir[:, 0]))
+        return np.interp(np.asarray(s, dtype=float), mid, seg)
 
     def position(self, s: np.ndarray | float, l: np.ndarray | float = 0.0) -> np.ndarray:
         """World points (..., 2) of (s, l); headings are per segment, smoothed at the
