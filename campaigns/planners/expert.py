@@ -4,7 +4,10 @@ cruises at the run's initial speed, and brakes or swerves around threats.
 Inputs are Observation.route, ego2world, ego speed and GroundTruth (boxes, velocities,
 predicted_xy: each actor's motion as a careful driver would estimate it, filled by the
 runner). Each call:
-1. expresses ego and actors in route coordinates (s, l);
+1. expresses ego and actors in route coordinates (s, l); an actor on the road heading along
+   it follows the road: its predicted displacement, split into the road's tangent and
+   normal where it is, is laid along the road's bends (a constant-velocity track is a
+   straight line in the world, which on a bend crosses the lanes);
 2. builds candidate lateral paths: stay on the current lane target, or move to a
    neighbouring lane (l = -3.5, +3.5) with a quintic lateral profile l(s) over a
    comfortable or an evasive length; paths that leave the road (road boundaries of the
