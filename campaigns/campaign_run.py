@@ -16,7 +16,9 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from campaigns.schema import Campaign, CampaignError, PlannerSpec, load_campaign
+from pydantic import ValidationError
+
+from campaigns.schema import Campaign, CampaignError, load_campaign
 
 EXIT_OK, EXIT_RUN_ERRORS, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -45,19 +47,18 @@ class RunRequest:
 def load_request_campaign(req: RunRequest) -> Campaign:
     """The campaign file with the request's overrides, checked to be runnable here."""
     try:
+        # with_overrides validates a --planner other than the file's (a python one needs the file's target)
         campaign = load_campaign(req.campaign).with_overrides(req.planner, req.controller, req.runs,
                                                               req.safety)
-        if req.planner is not None:
-            PlannerSpec(name=req.planner)   # validates the name
     except CampaignError as exc:
         raise BadInput(str(exc)) from None
-    except ValueError as exc:
-        raise BadInput(f"--planner: {exc}") from None
-    if campaign.planner.name == "bridgead":
-        from campaigns.planners.bridgead_planner import unavailable_reason
-        why = unavailable_reason(campaign.planner.model_dump())
-        if why:
-            raise BadInput(f"planner bridgead: {why}")
+    except ValidationError as exc:
+        raise BadInput("--planner: " + "; ".join(e["msg"].removeprefix("Value error, ")
+                                                 for e in exc.errors())) from None
+    from campaigns.planners import unavailable_reason
+    why = unavailable_reason(campaign.planner.model_dump())
+    if why:
+        raise BadInput(why)
     return campaign
 
 

@@ -32,6 +32,10 @@ class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
 
+_IDENT = r"[A-Za-z_]\w*"
+_PYTHON_TARGET = re.compile(rf"{_IDENT}(\.{_IDENT})*:{_IDENT}(\.{_IDENT})*")
+
+
 class PlannerSpec(_Strict):
     name: str
     checkpoint: str | None = None          # bridgead: a trained checkpoint (None: the shipped one if any)
@@ -46,6 +50,9 @@ class PlannerSpec(_Strict):
     timeout_s: float | None = Field(default=None, gt=0)   # http: per-request timeout
     lease_wait_s: float | None = Field(default=None, ge=0)  # http: wait while every node is busy
     send_route: bool | None = None         # http: send the route ahead with each request
+    # python: "package.module:ClassName", a Planner class importable in every worker
+    target: str | None = None
+    kwargs: dict[str, Any] | None = None   # python: the class's constructor keyword arguments
 
     @field_validator("name")
     @classmethod
@@ -66,6 +73,23 @@ class PlannerSpec(_Strict):
     def _heads_are_bridgead_s(self) -> PlannerSpec:
         if self.heads is not None and self.name != "bridgead":
             raise ValueError(f"heads is an option of planner 'bridgead', not {self.name!r}")
+        return self
+
+    @field_validator("target")
+    @classmethod
+    def _target_form(cls, v: str | None) -> str | None:
+        if v is not None and not _PYTHON_TARGET.fullmatch(v):
+            raise ValueError(f"target {v!r} is not 'package.module:ClassName'")
+        return v
+
+    @model_validator(mode="after")
+    def _target_is_python_s(self) -> PlannerSpec:
+        for key in ("target", "kwargs"):
+            if getattr(self, key) is not None and self.name != "python":
+                raise ValueError(f"{key} {getattr(self, key)!r} is an option of planner 'python', "
+                                 f"not {self.name!r}")
+        if self.name == "python" and not self.target:
+            raise ValueError("planner 'python' needs target: \"package.module:ClassName\"")
         return self
 
     @model_validator(mode="after")

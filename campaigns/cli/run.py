@@ -18,7 +18,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("campaign", help="campaign YAML file (campaigns/ncap.yaml, campaigns/smoke.yaml)")
     parser.add_argument("--out", required=True, help="result DIR (created; an existing one is resumed)")
     parser.add_argument("--planner", help="override the file's planner (expert, no_action, "
-                        "constant_velocity, bridgead, http)")
+                        "constant_velocity, stop, bridgead, http; python, your own class, is chosen "
+                        "in the file: it needs a target)")
     parser.add_argument("--controller", help="override the file's tracker (mpc, nmpc, pure_pursuit, stanley)")
     parser.add_argument("--runs", type=int, help="runs per scenario (overrides runs_per_scenario)")
     parser.add_argument("--safety", help="override the file's safety layer (none, rescore, tracker, "

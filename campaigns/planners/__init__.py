@@ -2,6 +2,7 @@
 
 Every planner implements bridgead.interface.Planner and may set `needs_images`
 (default True): the runner renders the six cameras only for planners that look at them.
+`python` builds a user's own class, named by the spec's `target` (python_planner.py).
 """
 
 from __future__ import annotations
@@ -10,7 +11,7 @@ from typing import Any
 
 from bridgead.interface import Planner
 
-PLANNER_NAMES = ("bridgead", "expert", "no_action", "constant_velocity", "http")
+PLANNER_NAMES = ("bridgead", "expert", "no_action", "constant_velocity", "stop", "http", "python")
 
 
 def needs_images(planner: Planner) -> bool:
@@ -32,10 +33,31 @@ def build_planner(spec: dict[str, Any] | str) -> Planner:
     if name == "constant_velocity":
         from campaigns.planners.simple import ConstantVelocityPlanner
         return ConstantVelocityPlanner()
+    if name == "stop":
+        from campaigns.planners.simple import StopPlanner
+        return StopPlanner()
     if name == "bridgead":
         from campaigns.planners.bridgead_planner import build_bridgead_planner
         return build_bridgead_planner(spec)
     if name == "http":
         from campaigns.planners.http import build
         return build(spec)
+    if name == "python":
+        from campaigns.planners.python_planner import build_python_planner
+        return build_python_planner(spec)
     raise ValueError(f"unknown planner {name!r}; known: {', '.join(PLANNER_NAMES)}")
+
+
+def unavailable_reason(spec: dict[str, Any]) -> str | None:
+    """Why the spec's planner cannot run here, checked before a campaign writes anything
+    (None: it can): bridgead's checkpoint and heads, a python target's import, protocol
+    and constructor."""
+    name = spec.get("name")
+    if name == "bridgead":
+        from campaigns.planners.bridgead_planner import unavailable_reason as bridgead_reason
+        why = bridgead_reason(spec)
+        return f"planner bridgead: {why}" if why else None
+    if name == "python":
+        from campaigns.planners.python_planner import unavailable_reason as python_reason
+        return python_reason(spec)
+    return None
