@@ -3,7 +3,9 @@
 
 Tables follow NeuroNCAP's closed-loop table: NNS and collision rate per family
 (stationary, frontal, side) and their average (`nns`, NeuroNCAP's score), with vru, the
-mean over every threat family, and progress next to them.
+mean over every threat family, and progress next to them; then the driving score
+(`driving_score`, NeuroNCAP's families, and over every threat family) and, per family, the
+mean of each of its components (campaigns.metrics.DS_COMPONENTS).
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from campaigns.metrics import HEADLINE, aggregate
+from campaigns.metrics import DS_COMPONENTS, HEADLINE, aggregate
 from campaigns.schema import SCENARIO_TYPES, THREAT_TYPES
 from campaigns.store import read_meta, read_rows
 
@@ -74,7 +76,7 @@ def closed_loop_table(summaries: list[dict[str, Any]], labels: list[str]) -> lis
     threat = [f for f in fams if f in THREAT_TYPES]
     head = (["result"] + [f"NNS {f}" for f in threat] + ["NNS", "NNS all"] + [f"CR {f}" for f in threat]
             + ["CR", "CR all", "progress"] + (["progress control"] if "control" in fams else [])
-            + ["runs", "errors"])
+            + ["DS", "DS all"] + (["DS control"] if "control" in fams else []) + ["runs", "errors"])
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for label, s in zip(labels, summaries, strict=True):
         bt = s["by_type"]
@@ -85,18 +87,42 @@ def closed_loop_table(summaries: list[dict[str, Any]], labels: list[str]) -> lis
                   _fmt(s["progress"])]
         if "control" in fams:
             cells.append(_fmt(bt.get("control", {}).get("progress")))
+        cells += [_fmt(s["driving_score"]), _fmt(s["driving_score_all"])]
+        if "control" in fams:
+            cells.append(_fmt(bt.get("control", {}).get("driving_score")))
         cells += [str(s["runs"]), str(s["errors"])]
         lines.append("| " + " | ".join(cells) + " |")
     return lines
 
 
+# Report headers of the driving score's components (campaigns.metrics.DS_COMPONENTS).
+DS_HEADERS: dict[str, str] = {"ds_collision": "C", "ds_drivable_area": "DAC", "ds_driving_direction": "DDC",
+                              "ds_making_progress": "MP", "ds_ego_progress": "EP", "ds_ttc": "TTC",
+                              "ds_comfort": "COMFORT"}
+
+
+def driving_score_table(summary: dict[str, Any]) -> list[str]:
+    """Markdown rows: per family the driving score and the mean of each of its components."""
+    head = ["family", "DS", *(DS_HEADERS[c] for c in DS_COMPONENTS), "runs", "errors"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for fam in _families([summary]):
+        f = summary["by_type"][fam]
+        cells = [fam, _fmt(f["driving_score"]), *(_fmt(f[c]) for c in DS_COMPONENTS),
+                 str(f["runs"]), str(f["errors"])]
+        lines.append("| " + " | ".join(cells) + " |")
+    return lines
+
+
 def _scenario_table(summary: dict[str, Any]) -> list[str]:
-    lines = ["| scenario | type | runs | errors | NNS | collision rate | progress | mean v_i | mean v_r "
-             "| redraws |", "|---|---|---|---|---|---|---|---|---|---|"]
+    head = ["scenario", "type", "runs", "errors", "NNS", "collision rate", "progress", "DS",
+            *(DS_HEADERS[c] for c in DS_COMPONENTS), "mean v_i", "mean v_r", "redraws"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for sid, f in summary["by_scenario"].items():
-        lines.append(f"| {sid} | {f['type']} | {f['runs']} | {f['errors']} | {_fmt(f['nns'])} | "
-                     f"{_fmt(f['collision_rate'], pct=True)} | {_fmt(f['progress'])} | "
-                     f"{_fmt(f['mean_v_i'])} | {_fmt(f['mean_v_r'])} | {f['redraws']} |")
+        cells = [sid, f["type"], str(f["runs"]), str(f["errors"]), _fmt(f["nns"]),
+                 _fmt(f["collision_rate"], pct=True), _fmt(f["progress"]), _fmt(f["driving_score"]),
+                 *(_fmt(f[c]) for c in DS_COMPONENTS), _fmt(f["mean_v_i"]), _fmt(f["mean_v_r"]),
+                 str(f["redraws"])]
+        lines.append("| " + " | ".join(cells) + " |")
     return lines
 
 
@@ -227,7 +253,14 @@ def write_report(out_dir: str | Path, allow_incomplete: bool = False) -> dict[st
               "scenarios per family; NNS and CR average NeuroNCAP's families (stationary, frontal, side), "
               "NNS all and CR all every threat family present. Progress = distance along the route / the "
               "no_action run's distance in the same time.", "",
-              "![NNS by family](plots/nns_by_family.png) ![impact speeds](plots/impact_speeds.png)", ""]
+              "![NNS by family](plots/nns_by_family.png) ![impact speeds](plots/impact_speeds.png)", "",
+              "## Driving score and its components", "", *driving_score_table(summary), "",
+              "DS = C x DAC x DDC x MP x (5 EP + 5 TTC + 2 COMFORT) / 12 per run (NAVSIM's PDM score, "
+              "nuPlan's closed-loop score; docs/campaigns.md \"Scores\"): C collision (0.8 max(0, 1 - "
+              "v_i/v_r) in a threat run, 0 in a control run), DAC drivable area, DDC driving direction "
+              "(time in an oncoming lane), MP making progress (EP >= 0.2), EP ego progress against the "
+              "expert, TTC time to collision >= 0.95 s, COMFORT nuPlan's comfort bounds. Means per family; "
+              "DS in the closed-loop table averages NeuroNCAP's families, DS all every threat family.", ""]
     if summary["safety_stats"]:
         st = summary["safety_stats"]
         lines += [f"Safety layer `{summary['safety']}` over all runs: "
@@ -265,7 +298,7 @@ def write_comparison(dirs: list[str | Path], out_file: str | Path, allow_incompl
                f"`{s['safety']}`{'' if s['complete'] else ' (incomplete)'}"
                for lab, d, s in zip(labels, dirs, summaries, strict=True)), "",
              *closed_loop_table(summaries, labels), "", f"![NNS by family]({plot_path.name})", "",
-             "## Per scenario NNS (collision rate, progress)", ""]
+             "## Per scenario NNS (collision rate, progress, driving score)", ""]
     sids: list[str] = []
     for s in summaries:
         sids += [k for k in s["by_scenario"] if k not in sids]
@@ -275,7 +308,8 @@ def write_comparison(dirs: list[str | Path], out_file: str | Path, allow_incompl
         for s in summaries:
             f = s["by_scenario"].get(sid)
             cells.append("–" if f is None else
-                         f"{_fmt(f['nns'])} ({_fmt(f['collision_rate'], pct=True)}, {_fmt(f['progress'])})")
+                         f"{_fmt(f['nns'])} ({_fmt(f['collision_rate'], pct=True)}, {_fmt(f['progress'])}, "
+                         f"{_fmt(f['driving_score'])})")
         lines.append(f"| {sid} | " + " | ".join(cells) + " |")
     out.write_text("\n".join(lines) + "\n")
     return summaries

@@ -25,10 +25,11 @@ from typing import Any
 import numpy as np
 
 from bridgead.interface import Planner
-from bridgead.planar import corners_distance, rectangle
+from bridgead.planar import corners_distance, corners_overlap, rectangle
 from campaigns.hooks import RunHooks
 from campaigns.jobs import RunJob, draw_rng
 from campaigns.loop import LoopHooks, run_loop
+from campaigns.metrics import COMFORT_COLUMNS, TTC_THRESHOLD_S, driving_score_columns
 from campaigns.metrics import nns as nns_score
 from campaigns.observation import build_observation
 from campaigns.planners import build_planner, needs_images
@@ -36,6 +37,12 @@ from campaigns.safety import build_safety
 from campaigns.schema import THREAT_TYPES, Campaign, ScenarioSpec
 
 TRAJECTORY_HZ = 10.0   # stored trajectories (plots)
+# The driving score's measurements run at nuPlan's 10 Hz: time-to-collision checks and the
+# comfort signals (docs/campaigns.md "Scores").
+SCORE_DT = 0.1
+TTC_STEP_S = 0.1                 # projection step of the time-to-collision check (nuPlan's)
+EGO_STOPPED_MPS = 5e-3           # nuPlan: no time to collision while the ego stands still
+SAVGOL_WINDOW, SAVGOL_ORDER = 5, 2   # nuPlan's Savitzky-Golay filter of its 10 Hz signals
 
 
 class ReferenceMissError(RuntimeError):
@@ -114,6 +121,9 @@ class SimResult:
     max_abs_jerk: float = 0.0
     max_lat_accel: float = 0.0
     max_lateral_offset: float = 0.0
+    oncoming_steps: int = 0                  # control steps with the ego's centre beyond the centre line
+    min_ttc_s: float | None = None           # least projected time to collision below TTC_THRESHOLD_S
+    comfort: dict = field(default_factory=dict)   # COMFORT_COLUMNS -> the run's filtered extremes
     tracker_fallbacks: int = 0
     planner_ms: list = field(default_factory=list)
     controller_ms: list = field(default_factory=list)
@@ -132,6 +142,11 @@ class _RunMetrics(LoopHooks):
         self.times: list[float] = []
         self.stations: list[float] = []
         self.vels: list[Any] = []
+        # The centre line's offset from the route (the ego's lane centre): world geometry.
+        from worlds.layouts import CENTRE_OFFSET
+        self.centre_line_l = CENTRE_OFFSET
+        self.score_samples: list[tuple[float, float, float, float, float]] = []  # t, vx, yaw_rate, vx_w, vy_w
+        self.next_score_t = 0.0
 
     def on_plan(self, t, observation, plan) -> None:
         if self.hooks is not None:
@@ -149,8 +164,19 @@ class _RunMetrics(LoopHooks):
         res.max_lat_accel = max(res.max_lat_accel, abs(state.vx * state.yaw_rate))
         if self.world.is_offroad():
             res.offroad_steps += 1
+        footprint = np.asarray(self.world.ego_footprint(), dtype=float)
+        _, l_centre = self.route.local_coordinates(footprint.mean(axis=0))
+        if l_centre > self.centre_line_l:
+            res.oncoming_steps += 1
         if self.target_id is not None:
             res.min_target_distance = _target_gap(self.world, self.target_id, res.min_target_distance)
+        if t >= self.next_score_t - 1e-9:
+            self.next_score_t = t + SCORE_DT
+            v = state.velocity_world
+            self.score_samples.append((t, state.vx, state.yaw_rate, float(v[0]), float(v[1])))
+            ttc = _time_to_collision(footprint, state, self.world.actor_states())
+            if ttc is not None and (res.min_ttc_s is None or ttc < res.min_ttc_s):
+                res.min_ttc_s = ttc
 
     def on_step(self, step, state) -> None:
         if step % self.traj_every == 0:
@@ -207,6 +233,7 @@ def simulate(campaign: Campaign, scenario: ScenarioSpec, draw: Draw, planner, de
         res.times, res.s_route = np.array(times), np.array(stations)
         # Jerk from the control-rate samples only: the final sample carries the contact impulse.
         res.max_abs_jerk = _max_jerk(np.array(times[:-1]), np.array(vels[:-1]))
+        res.comfort = comfort_extremes(np.array(metrics.score_samples, dtype=float).reshape(-1, 5))
         res.wall_s = time.perf_counter() - wall0
         return res
     finally:
@@ -229,6 +256,63 @@ def _sample_trajectory(world, state, target_id, res: SimResult) -> None:
         for a in world.actor_states():
             if a.actor_id == target_id:
                 res.target_xy.append((float(world.time), a.x, a.y, a.yaw, a.length, a.width))
+
+
+def _time_to_collision(footprint: np.ndarray, state, actors) -> float | None:
+    """The least time t in [0, TTC_THRESHOLD_S) at TTC_STEP_S steps at which the ego's and an
+    actor's footprints, each moved on at its present velocity, overlap (None: none does).
+    As nuPlan's time_to_collision_within_bound: no check while the ego stands still, and
+    actors behind the ego (centre behind its rear bumper) are ignored: they are the ones
+    that would run into it."""
+    if state.speed < EGO_STOPPED_MPS:
+        return None
+    v_ego = state.velocity_world
+    heading = np.array([math.cos(state.yaw), math.sin(state.yaw)])
+    rear = float(np.min((footprint - footprint.mean(axis=0)) @ heading))   # rear bumper, m
+    centre = footprint.mean(axis=0)
+    times = np.arange(0.0, TTC_THRESHOLD_S, TTC_STEP_S)
+    best = None
+    for a in actors:
+        box = rectangle(a.x, a.y, a.length, a.width, a.yaw)
+        if float((np.array([a.x, a.y]) - centre) @ heading) < rear:
+            continue
+        v_a = np.array([a.vx, a.vy])
+        for t in times:
+            if best is not None and t >= best:
+                break
+            if corners_overlap(footprint + v_ego * t, box + v_a * t):
+                best = float(t)
+                break
+    return best
+
+
+def comfort_extremes(samples: np.ndarray) -> dict[str, float]:
+    """The COMFORT_COLUMNS extremes from 10 Hz samples (K, 5) of (t, vx, yaw rate, world vx,
+    world vy): derivatives by a Savitzky-Golay filter as nuPlan's (window 5, order 2);
+    longitudinal acceleration and jerk from vx, lateral acceleration vx * yaw rate, jerk
+    magnitude from the world velocity. Too few samples to filter give zeros."""
+    from scipy.signal import savgol_filter
+    if len(samples) < SAVGOL_WINDOW:
+        return dict.fromkeys(COMFORT_COLUMNS, 0.0)
+    dt = float(np.median(np.diff(samples[:, 0])))
+
+    def deriv(y: np.ndarray, order: int) -> np.ndarray:
+        return savgol_filter(y, SAVGOL_WINDOW, SAVGOL_ORDER, deriv=order, delta=dt, axis=0)
+
+    vx, yaw_rate, v_world = samples[:, 1], samples[:, 2], samples[:, 3:5]
+    lon_accel = deriv(vx, 1)
+    lat_accel = savgol_filter(vx * yaw_rate, SAVGOL_WINDOW, SAVGOL_ORDER, axis=0)
+    jerk = deriv(v_world, 2)
+    return {
+        "comfort_min_lon_accel_mps2": float(lon_accel.min()),
+        "comfort_max_lon_accel_mps2": float(lon_accel.max()),
+        "comfort_max_abs_lat_accel_mps2": float(np.abs(lat_accel).max()),
+        "comfort_max_abs_jerk_mps3": float(np.linalg.norm(jerk, axis=1).max()),
+        "comfort_max_abs_lon_jerk_mps3": float(np.abs(deriv(vx, 2)).max()),
+        "comfort_max_abs_yaw_rate_radps": float(np.abs(
+            savgol_filter(yaw_rate, SAVGOL_WINDOW, SAVGOL_ORDER)).max()),
+        "comfort_max_abs_yaw_accel_radps2": float(np.abs(deriv(yaw_rate, 1)).max()),
+    }
 
 
 def _max_jerk(t: np.ndarray, v: np.ndarray) -> float:
@@ -377,11 +461,14 @@ def execute_run(campaign: Campaign, job: RunJob, options: RunOptions | None = No
             "min_target_distance_m": res.min_target_distance,
             "max_abs_jerk_mps3": res.max_abs_jerk, "max_lat_accel_mps2": res.max_lat_accel,
             "max_lateral_offset_m": res.max_lateral_offset, "tracker_fallbacks": res.tracker_fallbacks,
+            "oncoming_time_s": res.oncoming_steps * res.control_dt, "min_ttc_s": res.min_ttc_s,
+            **res.comfort,
             "planner_ms_mean": _mean(res.planner_ms), "planner_ms_max": max(res.planner_ms, default=None),
             "controller_ms_mean": _mean(res.controller_ms),
             "controller_ms_max": max(res.controller_ms, default=None),
             "render_ms_mean": _mean(res.render_ms), "error": None,
         })
+        row.update(driving_score_columns(row))
         if options.keep_trajectory:
             row["_trajectory"] = _trajectory_payload(res, ref if res is not ref else None)
     except Exception as exc:  # a failed run is a row, never a crash of the campaign

@@ -52,6 +52,25 @@ COLUMNS: tuple[tuple[str, str], ...] = (
     ("max_lat_accel_mps2", "REAL"),
     ("max_lateral_offset_m", "REAL"),
     ("tracker_fallbacks", "INTEGER"),
+    # The driving score (campaigns.metrics, docs/campaigns.md "Scores"): its measurements ...
+    ("oncoming_time_s", "REAL"),           # ego centre beyond the centre line, s
+    ("min_ttc_s", "REAL"),                 # least projected time to collision under 0.95 s (NULL: none)
+    ("comfort_min_lon_accel_mps2", "REAL"),   # filtered 10 Hz extremes (nuPlan's comfort signals)
+    ("comfort_max_lon_accel_mps2", "REAL"),
+    ("comfort_max_abs_lat_accel_mps2", "REAL"),
+    ("comfort_max_abs_jerk_mps3", "REAL"),
+    ("comfort_max_abs_lon_jerk_mps3", "REAL"),
+    ("comfort_max_abs_yaw_rate_radps", "REAL"),
+    ("comfort_max_abs_yaw_accel_radps2", "REAL"),
+    # ... its components, each in [0, 1], and the score
+    ("ds_collision", "REAL"),
+    ("ds_drivable_area", "REAL"),
+    ("ds_driving_direction", "REAL"),
+    ("ds_making_progress", "REAL"),
+    ("ds_ego_progress", "REAL"),
+    ("ds_ttc", "REAL"),
+    ("ds_comfort", "REAL"),
+    ("driving_score", "REAL"),
     ("planner_ms_mean", "REAL"),
     ("planner_ms_max", "REAL"),
     ("controller_ms_mean", "REAL"),

@@ -10,7 +10,7 @@ from typing import Any
 
 from bridgead.interface import Planner
 
-PLANNER_NAMES = ("bridgead", "expert", "no_action", "constant_velocity", "http")
+PLANNER_NAMES = ("bridgead", "expert", "no_action", "constant_velocity", "stop", "http")
 
 
 def needs_images(planner: Planner) -> bool:
@@ -32,6 +32,9 @@ def build_planner(spec: dict[str, Any] | str) -> Planner:
     if name == "constant_velocity":
         from campaigns.planners.simple import ConstantVelocityPlanner
         return ConstantVelocityPlanner()
+    if name == "stop":
+        from campaigns.planners.simple import StopPlanner
+        return StopPlanner()
     if name == "bridgead":
         from campaigns.planners.bridgead_planner import build_bridgead_planner
         return build_bridgead_planner(spec)
