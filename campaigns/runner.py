@@ -145,7 +145,7 @@ class _RunMetrics(LoopHooks):
         # The centre line's offset from the route (the ego's lane centre): world geometry.
         from worlds.layouts import CENTRE_OFFSET
         self.centre_line_l = CENTRE_OFFSET
-        self.score_samples: list[tuple[float, float, float, float, float]] = []  # t, vx, yaw_rate, vx_w, vy_w
+        self.score_samples: list[tuple[float, float, float]] = []   # 10 Hz (t, vx, yaw rate)
         self.next_score_t = 0.0
 
     def on_plan(self, t, observation, plan) -> None:
@@ -172,8 +172,7 @@ class _RunMetrics(LoopHooks):
             res.min_target_distance = _target_gap(self.world, self.target_id, res.min_target_distance)
         if t >= self.next_score_t - 1e-9:
             self.next_score_t = t + SCORE_DT
-            v = state.velocity_world
-            self.score_samples.append((t, state.vx, state.yaw_rate, float(v[0]), float(v[1])))
+            self.score_samples.append((t, state.vx, state.yaw_rate))
             ttc = _time_to_collision(footprint, state, self.world.actor_states())
             if ttc is not None and (res.min_ttc_s is None or ttc < res.min_ttc_s):
                 res.min_ttc_s = ttc
@@ -233,7 +232,7 @@ def simulate(campaign: Campaign, scenario: ScenarioSpec, draw: Draw, planner, de
         res.times, res.s_route = np.array(times), np.array(stations)
         # Jerk from the control-rate samples only: the final sample carries the contact impulse.
         res.max_abs_jerk = _max_jerk(np.array(times[:-1]), np.array(vels[:-1]))
-        res.comfort = comfort_extremes(np.array(metrics.score_samples, dtype=float).reshape(-1, 5))
+        res.comfort = comfort_extremes(np.array(metrics.score_samples, dtype=float).reshape(-1, 3))
         res.wall_s = time.perf_counter() - wall0
         return res
     finally:
@@ -287,31 +286,30 @@ def _time_to_collision(footprint: np.ndarray, state, actors) -> float | None:
 
 
 def comfort_extremes(samples: np.ndarray) -> dict[str, float]:
-    """The COMFORT_COLUMNS extremes from 10 Hz samples (K, 5) of (t, vx, yaw rate, world vx,
-    world vy): derivatives by a Savitzky-Golay filter as nuPlan's (window 5, order 2);
-    longitudinal acceleration and jerk from vx, lateral acceleration vx * yaw rate, jerk
-    magnitude from the world velocity. Too few samples to filter give zeros."""
+    """The COMFORT_COLUMNS extremes from 10 Hz samples (K, 3) of (t, vx, yaw rate), as
+    nuPlan's comfort signals: each filtered, and differentiated, by a Savitzky-Golay filter
+    (window 5, order 2); longitudinal acceleration d vx/dt, lateral vx * yaw rate, jerk the
+    derivative of the acceleration's magnitude, longitudinal jerk that of the longitudinal
+    acceleration, yaw acceleration that of the yaw rate. Too few samples to filter give zeros."""
     from scipy.signal import savgol_filter
     if len(samples) < SAVGOL_WINDOW:
         return dict.fromkeys(COMFORT_COLUMNS, 0.0)
     dt = float(np.median(np.diff(samples[:, 0])))
 
-    def deriv(y: np.ndarray, order: int) -> np.ndarray:
-        return savgol_filter(y, SAVGOL_WINDOW, SAVGOL_ORDER, deriv=order, delta=dt, axis=0)
+    def smooth(y: np.ndarray, order: int = 0) -> np.ndarray:
+        return savgol_filter(y, SAVGOL_WINDOW, SAVGOL_ORDER, deriv=order, delta=dt)
 
-    vx, yaw_rate, v_world = samples[:, 1], samples[:, 2], samples[:, 3:5]
-    lon_accel = deriv(vx, 1)
-    lat_accel = savgol_filter(vx * yaw_rate, SAVGOL_WINDOW, SAVGOL_ORDER, axis=0)
-    jerk = deriv(v_world, 2)
+    vx, yaw_rate = samples[:, 1], samples[:, 2]
+    lon_accel = smooth(vx, 1)
+    lat_accel = smooth(vx * yaw_rate)
     return {
         "comfort_min_lon_accel_mps2": float(lon_accel.min()),
         "comfort_max_lon_accel_mps2": float(lon_accel.max()),
         "comfort_max_abs_lat_accel_mps2": float(np.abs(lat_accel).max()),
-        "comfort_max_abs_jerk_mps3": float(np.linalg.norm(jerk, axis=1).max()),
-        "comfort_max_abs_lon_jerk_mps3": float(np.abs(deriv(vx, 2)).max()),
-        "comfort_max_abs_yaw_rate_radps": float(np.abs(
-            savgol_filter(yaw_rate, SAVGOL_WINDOW, SAVGOL_ORDER)).max()),
-        "comfort_max_abs_yaw_accel_radps2": float(np.abs(deriv(yaw_rate, 1)).max()),
+        "comfort_max_abs_jerk_mps3": float(np.abs(smooth(np.hypot(lon_accel, lat_accel), 1)).max()),
+        "comfort_max_abs_lon_jerk_mps3": float(np.abs(smooth(lon_accel, 1)).max()),
+        "comfort_max_abs_yaw_rate_radps": float(np.abs(smooth(yaw_rate)).max()),
+        "comfort_max_abs_yaw_accel_radps2": float(np.abs(smooth(yaw_rate, 1)).max()),
     }
 
 

@@ -111,3 +111,33 @@ def test_plan_jobs_covers_every_run_in_file_order():
     assert [(j.scenario_id, j.run_index) for j in jobs] == [("b", 0), ("b", 1), ("b", 2),
                                                             ("a", 0), ("a", 1), ("a", 2)]
     assert jobs[0].seed == derive_seed(0, "b", 0)
+
+
+def test_summary_and_report_show_the_driving_score_and_its_components(tmp_path):
+    import json
+
+    from campaigns.metrics import DS_COMPONENTS, HEADLINE
+    from campaigns.report import write_report
+    from campaigns.store import ResultsStore
+
+    rows = _campaign_rows()
+    with ResultsStore(tmp_path) as store:
+        for i, r in enumerate(rows):
+            ds = 0.1 * (i + 1)
+            store.record({**r, "run_index": i, "seed": i, "status": "ok", "driving_score": ds,
+                          **dict.fromkeys(DS_COMPONENTS, ds)})
+        store.set_meta("expected_runs", str(len(rows)))
+        store.set_meta("planner", "expert")
+    summary = write_report(tmp_path)
+    on_disk = json.loads((tmp_path / "summary.json").read_text())
+    assert {"driving_score", "driving_score_vru", "driving_score_all"} <= set(HEADLINE) <= set(on_disk)
+    # scenario means: A (0.1, 0.2), B 0.3, C (0.4, 0.5), E (0.6, 0.7), F 0.8, D (0.9, 1.0)
+    assert summary["by_type"]["stationary"]["driving_score"] == pytest.approx((0.15 + 0.3) / 2)
+    assert summary["by_type"]["control"]["ds_ttc"] == pytest.approx(0.95)
+    assert summary["driving_score"] == pytest.approx((0.225 + 0.45 + 0.65) / 3)
+    assert summary["driving_score_vru"] == pytest.approx(0.8)
+    md = (tmp_path / "report.md").read_text()
+    assert "## Driving score and its components" in md
+    assert "| family | DS | C | DAC | DDC | MP | EP | TTC | COMFORT | runs | errors |" in md
+    assert "| control | 0.95 | 0.95 | 0.95 |" in md
+    assert "| DS | DS all | DS control |" in md

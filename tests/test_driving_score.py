@@ -125,13 +125,12 @@ def test_comfort_uses_nuplans_bounds():
 def test_comfort_extremes_of_synthetic_motion():
     t = np.arange(0.0, 6.0, 0.1)
     vx = np.where(t < 2.0, 12.0, np.maximum(12.0 - 5.0 * (t - 2.0), 0.0))     # brake at 5 m/s^2
-    samples = np.stack([t, vx, np.zeros_like(t), vx, np.zeros_like(t)], axis=1)
+    samples = np.stack([t, vx, np.zeros_like(t)], axis=1)
     ext = comfort_extremes(samples)
     assert set(ext) == set(COMFORT_COLUMNS)
     assert ext["comfort_min_lon_accel_mps2"] == pytest.approx(-5.0, abs=0.2)
     assert comfort(ext) == 0.0                                  # harder than nuPlan's -4.05
-    steady = np.stack([t, np.full_like(t, 10.0), np.full_like(t, 0.1), np.full_like(t, 10.0),
-                       np.zeros_like(t)], axis=1)
+    steady = np.stack([t, np.full_like(t, 10.0), np.full_like(t, 0.1)], axis=1)
     ext = comfort_extremes(steady)
     assert ext["comfort_max_abs_lat_accel_mps2"] == pytest.approx(1.0)
     assert ext["comfort_max_abs_jerk_mps3"] == pytest.approx(0.0, abs=1e-9)
