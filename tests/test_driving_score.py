@@ -191,14 +191,19 @@ def ncap():
 
 
 def test_closed_loop_stop_scores_low_and_the_expert_high(ncap):
-    """Run 0 of two scenarios: the stop baseline makes no progress; the expert, in a
-    threat-free run, scores near 1 with every component measured."""
+    """Run 0 of a few scenarios: the stop baseline makes no progress; no_action hits at the
+    reference speed; the expert, in a threat-free run, scores near 1."""
     stop = ncap.with_overrides(planner="stop", runs=1)
     for sid in ("frontal-car-straight", "control-empty-straight"):
         job = next(j for j in plan_jobs(stop) if j.scenario_id == sid)
         row = execute_run(stop, job, RunOptions(keep_trajectory=False))
         assert row["status"] == "ok", row["error"]
         assert row["ds_making_progress"] == 0.0 and row["driving_score"] <= 0.3, (sid, row)
+    no_action = ncap.with_overrides(planner="no_action", runs=1)
+    job = next(j for j in plan_jobs(no_action) if j.scenario_id == "frontal-car-straight")
+    row = execute_run(no_action, job, RunOptions(keep_trajectory=False))
+    assert row["status"] == "ok", row["error"]
+    assert row["ds_collision"] == 0.0 and row["driving_score"] == 0.0
     expert = ncap.with_overrides(planner="expert", runs=1)
     job = next(j for j in plan_jobs(expert) if j.scenario_id == "control-curve")
     row = execute_run(expert, job, RunOptions(keep_trajectory=False))
