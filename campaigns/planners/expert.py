@@ -29,6 +29,7 @@ import numpy as np
 from bridgead.interface import PLAN_DT, T_MOT, Observation, Plan
 from campaigns.planners.common import PLAN_TIMES, ego_pose, ego_to_world, world_to_ego
 from campaigns.planners.route_frame import RouteFrame
+from controllers.interface import wrap_angle
 
 
 @dataclass(frozen=True)
@@ -55,6 +56,19 @@ class ExpertConfig:
     boundary_clearance: float = 0.15  # m, between ego side and a road boundary
     road_follow_max_angle_deg: float = 30.0   # an actor heading this close to the road's axis ...
     road_follow_max_offset: float = 10.0      # m, ... this near the reference line follows the road
+    # Manoeuvres read from the actors' recent motion (see _manoeuvres).
+    manoeuvre_window_s: float = 1.5   # s, the past the yaw rate and acceleration are fitted over
+    manoeuvre_min_speed: float = 1.0  # m/s, slower samples have no reliable heading
+    min_yaw_rate: float = 0.05        # rad/s, a turn below this is noise (a straight line)
+    max_yaw_rate: float = 1.0         # rad/s (a car at 5 m/s on a 5 m radius)
+    min_accel: float = 0.3            # m/s^2, a speed change below this is noise
+    accel_range: tuple[float, float] = (-6.0, 2.0)   # m/s^2, what an estimate is clipped to
+    max_turn_to_road: float = float(np.pi / 2)   # rad, a turn ends across the road (into a crossing arm)
+    max_speed_gain: float = 3.0       # m/s, an accelerating actor is extrapolated at most this much faster
+    # A manoeuvring actor's straight line (its velocity kept) is the less likely way it goes
+    # on: an option that crosses only that is taken when clear of the likely ones, at this
+    # extra cost (m/s^2 of braking; a stop costs stop_cost + the deceleration).
+    unlikely_conflict_cost: float = 4.0
     # Costs (units: m/s^2 of braking).
     stop_cost: float = 3.0           # coming to a standstill behind something
     off_lane_cost: float = 0.6       # per lane width away from the reference lane, per plan
@@ -90,11 +104,95 @@ class ExpertPlanner:
         # The last plan's lateral profile: (anchor world xy (2,), l0, dl0, target l, length).
         self._prev_lateral: tuple | None = None
         self.last_choice: dict | None = None   # for logging and tests
+        # Each actor's recent world states (t, x, y, yaw, speed), oldest first: the past its
+        # manoeuvre is read from (privileged like its box: what it did so far, no script).
+        self._history: dict[int, list[tuple[float, float, float, float, float]]] = {}
 
     # ------------------------------------------------------------------ scene
+    def _remember(self, obs: Observation) -> None:
+        """Adds the actors' world states now to their histories, keeping the last
+        manoeuvre_window_s (a second observation at the same time replaces the first; one
+        from an earlier time starts every history afresh)."""
+        gt = obs.ground_truth
+        t = float(obs.timestamp)
+        if any(h[-1][0] > t + 1e-9 for h in self._history.values() if h):
+            self._history = {}
+        if gt is None or len(gt.ids) == 0:
+            self._history = {}
+            return
+        boxes = np.asarray(gt.boxes, dtype=float)
+        xy = ego_to_world(obs.ego2world, boxes[:, :2])
+        _, ego_yaw = ego_pose(obs)
+        speed = np.hypot(*np.asarray(gt.velocities, dtype=float).T)
+        history = {}
+        for n, actor_id in enumerate(np.asarray(gt.ids).tolist()):
+            h = [x for x in self._history.get(int(actor_id), [])
+                 if t - self.cfg.manoeuvre_window_s - 1e-6 <= x[0] < t - 1e-9]
+            h.append((t, float(xy[n, 0]), float(xy[n, 1]), float(boxes[n, 6] + ego_yaw), float(speed[n])))
+            history[int(actor_id)] = h
+        self._history = history
+
+    def _manoeuvre(self, actor_id: int, frame: RouteFrame) -> tuple[float, float] | None:
+        """(yaw rate relative to the road, rad/s; acceleration, m/s^2) of an actor, fitted
+        (least squares) over its recent samples, or None with fewer than two moving samples
+        in a row: a standing actor's heading says nothing (an actor starting off reports a
+        heading flipped by pi). The heading is read against the road's at the actor's
+        station, so that following a bend is no turn (the road-following reads that)."""
+        c = self.cfg
+        moving = []
+        for sample in reversed(self._history.get(int(actor_id), [])):
+            if sample[4] < c.manoeuvre_min_speed:
+                break
+            moving.append(sample)
+        if len(moving) < 2:
+            return None
+        arr = np.array(moving[::-1])                                       # (M, 5)
+        s, _ = frame.project(arr[:, 1:3])
+        relative = np.unwrap(arr[:, 3] - frame.smooth_heading(s))
+        yaw_rate = float(np.polyfit(arr[:, 0], relative, 1)[0])
+        accel = float(np.polyfit(arr[:, 0], arr[:, 4], 1)[0])
+        return (float(np.clip(yaw_rate, -c.max_yaw_rate, c.max_yaw_rate)),
+                float(np.clip(accel, *c.accel_range)))
+
+    def _hypotheses(self, manoeuvre: tuple[float, float] | None) -> list[tuple[float, float]]:
+        """(yaw rate, acceleration) pairs an actor may go on with besides keeping its
+        velocity: keep turning at its speed, keep turning (or not) while changing speed."""
+        if manoeuvre is None:
+            return []
+        c = self.cfg
+        w, a = manoeuvre
+        turning = abs(w) >= c.min_yaw_rate
+        out = [(w, 0.0)] if turning else []
+        if abs(a) >= c.min_accel:
+            out.append((w if turning else 0.0, a))
+        return out
+
+    def _manoeuvre_track(self, xy0: np.ndarray, yaw0: float, v0: float, yaw_rate: float, accel: float,
+                         off_road_axis: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """World xy (K, 2) and heading (K,) at 0, PLAN_DT, ... T_MOT * PLAN_DT s of an actor
+        heading off_road_axis (rad) off the road's axis, turning at yaw_rate until it is
+        max_turn_to_road off it (a turn ends across the road, into a crossing arm, not in a
+        U-turn) and changing speed at accel (down to a standstill, up to max_speed_gain
+        faster)."""
+        c = self.cfg
+        sub = 5                                                            # integration steps per PLAN_DT
+        dt = PLAN_DT / sub
+        t = np.arange(T_MOT * sub + 1) * dt
+        psi = yaw0 + np.clip(yaw_rate * t, min(0.0, -c.max_turn_to_road - off_road_axis),
+                             max(0.0, c.max_turn_to_road - off_road_axis))
+        v = np.clip(v0 + accel * t, 0.0, v0 + c.max_speed_gain)
+        vel = v[:, None] * np.stack([np.cos(psi), np.sin(psi)], axis=1)
+        xy = xy0 + np.concatenate([np.zeros((1, 2)), np.cumsum(0.5 * (vel[1:] + vel[:-1]) * dt, axis=0)])
+        return xy[::sub], psi[::sub]
+
     def _actor_tracks(self, obs: Observation, frame: RouteFrame) -> dict[str, np.ndarray] | None:
-        """Route-frame tracks of every actor over the horizon: s, l (N, K), half extents
-        along/across the route (N, K), speed along the route (N, K); K = T_MOT + 1 times."""
+        """Route-frame tracks over the horizon: s, l (R, K), half extents along/across the
+        route (R, K), speed along the route (R, K), the actor each row is (R,) and whether
+        it is a likely track (R,); K = T_MOT + 1 times. Rows 0..N-1 are the actors'
+        predicted_xy (their velocity kept); the rows after them are the manoeuvres their
+        recent motion shows (_hypotheses). A careful driver keeps clear of the likely
+        tracks, and of the unlikely ones where that costs little: an actor seen turning or
+        slowing likely goes on doing so, less likely on a straight line at its speed."""
         gt = obs.ground_truth
         if gt is None or len(gt.ids) == 0:
             return None
@@ -106,18 +204,38 @@ class ExpertPlanner:
             steps = PLAN_DT * np.arange(1, T_MOT + 1)
             fut = now + np.asarray(gt.velocities, dtype=float)[:, None, :] * steps[None, :, None]
         xy = ego_to_world(obs.ego2world, np.concatenate([now, fut], axis=1))   # (N, K, 2) world
-        s, l = frame.project(xy)                                           # (N, K)
         _, ego_yaw = ego_pose(obs)
         yaw_w = boxes[:, 6] + ego_yaw                                      # (N,)
-        dpsi = yaw_w[:, None] - frame.heading(s)                           # (N, K)
-        for n in np.flatnonzero(self._follows_road(dpsi[:, 0], l[:, 0])):
-            s[n], l[n] = self._along_road(frame, xy[n], float(s[n, 0]), float(l[n, 0]))
-            dpsi[n] = dpsi[n, 0]
-        half_l, half_w = boxes[:, 3:4] / 2, boxes[:, 4:5] / 2
+        psi = np.repeat(yaw_w[:, None], xy.shape[1], axis=1)               # (N, K) world heading
+        actor = list(range(len(boxes)))
+        rows_xy, rows_psi = list(xy), list(psi)
+        speed = np.hypot(*np.asarray(gt.velocities, dtype=float).T)
+        for n, actor_id in enumerate(np.asarray(gt.ids).tolist()):
+            hypotheses = self._hypotheses(self._manoeuvre(int(actor_id), frame))
+            if hypotheses:
+                # Its heading off the road's axis (either way along it), in [-pi/2, pi/2].
+                off = float(wrap_angle(yaw_w[n] - frame.smooth_heading(frame.project(xy[n, 0])[0])))
+                off = float(wrap_angle(off - np.pi)) if abs(off) > np.pi / 2 else off
+            for w, a in hypotheses:
+                hxy, hpsi = self._manoeuvre_track(xy[n, 0], float(yaw_w[n]), float(speed[n]), w, a, off)
+                rows_xy.append(hxy)
+                rows_psi.append(hpsi)
+                actor.append(n)
+        xy, psi, actor = np.stack(rows_xy), np.stack(rows_psi), np.array(actor)
+        # An actor's velocity kept is its likely track unless a manoeuvre is seen.
+        likely = np.ones(len(actor), dtype=bool)
+        likely[np.unique(actor[len(boxes):])] = False
+        s, l = frame.project(xy)                                           # (R, K)
+        dpsi = psi - frame.heading(s)                                      # (R, K)
+        for r in np.flatnonzero(self._follows_road(dpsi[:, 0], l[:, 0])):
+            s[r], l[r] = self._along_road(frame, xy[r], float(s[r, 0]), float(l[r, 0]))
+            dpsi[r] = dpsi[r, 0] + (psi[r] - psi[r, 0])                    # its turn, relative to the road
+        half_l, half_w = boxes[actor, 3:4] / 2, boxes[actor, 4:5] / 2
         along = np.abs(half_l * np.cos(dpsi)) + np.abs(half_w * np.sin(dpsi))
         across = np.abs(half_l * np.sin(dpsi)) + np.abs(half_w * np.cos(dpsi))
         v_along = np.gradient(s, PLAN_DT, axis=1)
-        return {"s": s, "l": l, "along": along, "across": across, "v_along": v_along}
+        return {"s": s, "l": l, "along": along, "across": across, "v_along": v_along, "actor": actor,
+                "likely": likely}
 
     def _follows_road(self, dpsi: np.ndarray, l: np.ndarray) -> np.ndarray:
         """(N,) bool: the actor is on the road (or its pavements) and heads along it, either
@@ -210,16 +328,18 @@ class ExpertPlanner:
         return out
 
     def _first_conflict(self, s_prof: np.ndarray, lpath, s0: float, tracks: dict[str, np.ndarray] | None
-                        ) -> np.ndarray:
-        """Per profile (O,), the first time index of a footprint overlap, or -1."""
+                        ) -> tuple[np.ndarray, np.ndarray]:
+        """Per profile (O,), the first time index of a footprint overlap with a likely track
+        (tracks["likely"]), or -1; and the same over every track."""
         o, t1 = s_prof.shape
         if tracks is None:
-            return np.full(o, -1)
+            return np.full(o, -1), np.full(o, -1)
         c = self.cfg
         times = np.arange(t1) * c.dt
         k = np.arange(tracks["s"].shape[1]) * PLAN_DT
         # (N, T) per key
-        interp = {key: np.stack([np.interp(times, k, row) for row in tracks[key]]) for key in tracks}
+        interp = {key: np.stack([np.interp(times, k, row) for row in tracks[key]])
+                  for key in ("s", "l", "along", "across", "v_along")}
         s_ego = s0 + s_prof                                                   # (O, T) rear axle
         front, rear = c.ego_length - c.rear_overhang, c.rear_overhang
         centre = s_ego + (front - rear) / 2                                   # (O, T)
@@ -235,9 +355,11 @@ class ExpertPlanner:
         passing = (gap_lon < c.lon_margin) & (gap_lat < c.lat_margin)
         following = ahead & (gap_lat < 0.2) & (gap_lon < c.follow_margin + c.headway_s * closing)
         overlap = passing | following
-        hit = overlap.any(axis=1)                                             # (O, T)
-        first = np.where(hit.any(axis=1), hit.argmax(axis=1), -1)
-        return first
+        out = []
+        for rows in (tracks["likely"], slice(None)):
+            hit = overlap[:, rows].any(axis=1)                                # (O, T)
+            out.append(np.where(hit.any(axis=1), hit.argmax(axis=1), -1))
+        return out[0], out[1]
 
     # ------------------------------------------------------------------ plan
     def plan(self, observation: Observation) -> Plan:
@@ -250,6 +372,7 @@ class ExpertPlanner:
         pos, yaw = ego_pose(observation)
         s0, l0 = (float(x) for x in frame.project(pos))
         dl0 = self._previous_slope(frame, s0)
+        self._remember(observation)
         tracks = self._actor_tracks(observation, frame)
         bounds = self._boundaries(observation)
         s_prof = self._profiles(v0, cruise, self._speed_limit(frame, s0, cruise), s0)   # (O, T+1)
@@ -277,14 +400,14 @@ class ExpertPlanner:
                     clearance = np.min(self._distance_to_segments(pts, bounds))
                     if clearance < c.ego_width / 2 + c.boundary_clearance:
                         continue
-                first = self._first_conflict(s_prof, lpath, s0, tracks)
+                first, first_any = self._first_conflict(s_prof, lpath, s0, tracks)
                 free = np.flatnonzero(first < 0)
-                if free.size:
-                    opt = int(free[0])
-                    cost = 0.0 if opt == 0 else float(c.decels[opt - 1])
-                    v_end = np.diff(s_prof[opt, -2:])[0] / c.dt
-                    if opt and v_end < 0.5:
-                        cost += c.stop_cost
+                if free.size:   # the gentlest clear option, preferring one clear of every hypothesis
+                    v_end = np.diff(s_prof[free, -2:], axis=1)[:, 0] / c.dt
+                    costs = np.array([0.0, *c.decels])[free] + c.stop_cost * ((free > 0) & (v_end < 0.5)) \
+                        + c.unlikely_conflict_cost * (first_any[free] >= 0)
+                    opt = int(free[np.argmin(costs)])
+                    cost = float(costs.min())
                 else:   # nothing is clear: brake as hard as possible on the latest-conflict path,
                     # less hard while also steering (the tyres' friction circle)
                     opt = len(c.decels) if abs(lt - l0) < 0.5 else 1 + c.decels.index(c.steer_brake_decel)
