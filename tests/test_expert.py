@@ -8,6 +8,8 @@ free, and swerved into the bus.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -20,6 +22,7 @@ from campaigns.runner import RunOptions, execute_run
 from campaigns.schema import parse_campaign
 from worlds.layouts import make_curve, make_straight
 
+NCAP = Path(__file__).resolve().parents[1] / "campaigns" / "ncap.yaml"
 BUS = (11.5, 2.6, 3.3)   # worlds.actors: length, width, height
 
 CURVE_ONCOMING_BUS = """\
@@ -110,3 +113,125 @@ def test_closed_loop_curve_with_an_oncoming_bus_no_swerve_no_collision():
         assert not row["collided"] and not row["offroad"], job
         assert row["max_lateral_offset_m"] < 0.5, (job, row["max_lateral_offset_m"])   # kept its lane
         assert row["progress"] == pytest.approx(1.0, abs=0.1), (job, row["progress"])  # did not brake
+
+
+# ---------------------------------------------------------------- turning and slowing actors
+# The side-left-turn-across case (campaigns/ncap.yaml): an oncoming car slows and turns left
+# across the ego's path. Its velocity kept (a straight line 13 deg off its lane at 5 m/s)
+# seemed to leave the ego's outer lane free, so the expert swerved into the arm the car
+# turned into. The expert now reads each actor's yaw rate (against the road's heading) and
+# acceleration from its last observations and keeps clear of the turn and the slowing.
+
+def _turning_car_observation(t: float, yaw_rate: float, accel: float, v0: float = 7.0,
+                             ego_s: float = 0.0) -> Observation:
+    """Straight world; the ego on the reference line at ego_s; an oncoming car that left
+    (s, l) = (50, 3.5) at t = 0 heading against the route at v0, turning at yaw_rate (rad/s,
+    > 0: its left, towards the ego's outer lane) and changing speed at accel, seen at t."""
+    route = make_straight().routes["straight"]
+    ego_xy = np.asarray(route.position(ego_s, 0.0))
+    yaw = route.heading_at(ego_s)
+    e2w = np.eye(4)
+    e2w[:2, :2] = [[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]]
+    e2w[:2, 3] = ego_xy
+    rot = e2w[:2, :2]
+    # Closed-form motion, integrated finely: heading psi(t), speed v(t).
+    tt = np.linspace(0.0, t, 200) if t > 0 else np.zeros(1)
+    psi = yaw + np.pi + yaw_rate * tt
+    v = v0 + accel * tt
+    vel = v[:, None] * np.stack([np.cos(psi), np.sin(psi)], axis=1)
+    xy = np.asarray(route.position(50.0, 3.5)) + (np.trapezoid(vel, tt, axis=0) if t > 0 else 0.0)
+    vel_now = vel[-1]
+    steps = PLAN_DT * np.arange(1, T_MOT + 1)
+    pred = ((xy[None] + vel_now[None] * steps[:, None]) - ego_xy) @ rot
+    centre = (xy - ego_xy) @ rot
+    box = [centre[0], centre[1], 0.75, 4.5, 1.9, 1.5, psi[-1] - yaw]
+    gt = GroundTruth(boxes=np.array([box]), classes=["car"], velocities=(vel_now @ rot)[None],
+                     ids=np.array([7]), is_target=np.array([True]), predicted_xy=pred[None])
+    ego = EgoState(speed=11.0, velocity=np.array([11.0, 0.0]), acceleration=np.zeros(2),
+                   yaw_rate=0.0, canbus=np.zeros(16))
+    return Observation(timestamp=t, images={}, calibration={}, ego2world=e2w, ego_state=ego,
+                       route=route_ahead(route, ego_s), command=Command.STRAIGHT, ground_truth=gt)
+
+
+def test_a_turning_slowing_car_is_predicted_to_turn_across_the_ego_lane():
+    expert = ExpertPlanner()
+    for t in (0.0, 0.5, 1.0, 1.5):
+        obs = _turning_car_observation(t, yaw_rate=0.4, accel=-1.0)
+        expert.plan(obs)
+    frame = RouteFrame(obs.route)
+    yaw_rate, accel = expert._manoeuvre(7, frame)
+    assert yaw_rate == pytest.approx(0.4, abs=0.01) and accel == pytest.approx(-1.0, abs=0.05)
+    tracks = expert._actor_tracks(obs, frame)
+    assert list(tracks["actor"]) == [0, 0, 0]             # velocity kept, turning, turning and slowing
+    assert list(tracks["likely"]) == [False, True, True]  # a car seen turning likely goes on turning
+    turning = tracks["l"][1]
+    assert turning.min() < -3.5                           # across the ego's lane into its outer one
+    assert turning[4] < tracks["l"][0][4] - 1.0           # sooner than on its straight line
+    # The turn ends across the road (into the crossing arm), not in a U-turn.
+    ds_end = np.diff(tracks["s"][1])[-1] / PLAN_DT
+    assert abs(ds_end) < 0.5, tracks["s"][1]
+    # Slowing to a standstill within the horizon: it stops where it is then.
+    assert np.ptp(tracks["s"][2][-2:]) < 0.05 and np.ptp(tracks["l"][2][-2:]) < 0.05
+
+
+def test_a_car_at_constant_velocity_has_no_manoeuvre_rows():
+    expert = ExpertPlanner()
+    for t in (0.0, 0.5, 1.0, 1.5):
+        obs = _turning_car_observation(t, yaw_rate=0.0, accel=0.0)
+        expert.plan(obs)
+    tracks = expert._actor_tracks(obs, RouteFrame(obs.route))
+    assert len(tracks["s"]) == 1 and tracks["likely"].all()
+
+
+def test_turning_at_a_kept_speed_is_a_lane_change_its_velocity_kept_stays_the_track():
+    """frontal-overtaker (ncap.yaml): an overtaking car veers into the ego's lane at 11 m/s
+    and straightens there; predicted to turn on across the road, it made the expert stop in
+    its lane, where the car hit it."""
+    expert = ExpertPlanner()
+    for t in (0.0, 0.5, 1.0, 1.5):
+        obs = _turning_car_observation(t, yaw_rate=0.1, accel=0.0, v0=11.0)
+        expert.plan(obs)
+    tracks = expert._actor_tracks(obs, RouteFrame(obs.route))
+    assert len(tracks["s"]) == 1 and tracks["likely"].all()
+
+
+def test_a_vehicle_starting_off_reads_no_heading_flip():
+    """A standing actor reports its spawn yaw (worlds.actors: flipped by pi on the moving
+    one, for an actor placed facing the other way); only moving samples are read."""
+    expert = ExpertPlanner()
+    standing = _turning_car_observation(0.0, 0.0, 0.0, v0=0.0)
+    standing.ground_truth.boxes[0, 6] += np.pi
+    expert.plan(standing)
+    expert.plan(_turning_car_observation(0.5, 0.0, 0.0, v0=2.0))
+    frame = RouteFrame(standing.route)
+    assert expert._manoeuvre(7, frame) is None            # one moving sample: nothing to fit
+    obs = _turning_car_observation(1.0, 0.0, 0.0, v0=2.0)
+    expert.plan(obs)
+    yaw_rate, _ = expert._manoeuvre(7, frame)
+    assert abs(yaw_rate) < 0.01
+
+
+def test_following_a_bend_is_no_turn():
+    """An oncoming bus through the curve world's bend turns with the road: its heading
+    against the road's does not change, so it keeps its lane in the prediction."""
+    route = make_curve().routes["straight"]
+    expert = ExpertPlanner()
+    for k in range(4):   # 10 m/s along the bend, from s = 120 m
+        obs = _oncoming_observation(route, 0.0, 120.0 - 5.0 * k, 3.5, 10.0)
+        obs.timestamp = 0.5 * k
+        expert.plan(obs)
+    yaw_rate, _ = expert._manoeuvre(1, RouteFrame(obs.route))
+    assert abs(yaw_rate) < ExpertPlanner().cfg.min_yaw_rate
+    tracks = expert._actor_tracks(obs, RouteFrame(obs.route))
+    assert len(tracks["s"]) == 1 and np.abs(tracks["l"][0] - 3.5).max() < 0.1
+
+
+def test_closed_loop_an_oncoming_car_turning_left_across_is_avoided():
+    campaign = parse_campaign(NCAP.read_text(), str(NCAP))
+    scenario = next(s for s in campaign.scenarios if s.id == "side-left-turn-across")
+    campaign = campaign.with_overrides(planner="expert", runs=3).model_copy(update={"scenarios": [scenario]})
+    for job in plan_jobs(campaign):
+        row = execute_run(campaign, job, RunOptions(keep_trajectory=False))
+        assert row["status"] == "ok", row["error"]
+        assert not row["collided"] and not row["offroad"], job
+        assert row["max_lateral_offset_m"] < 1.0, (job, row["max_lateral_offset_m"])   # braked in lane

@@ -154,18 +154,24 @@ class ExpertPlanner:
         return (float(np.clip(yaw_rate, -c.max_yaw_rate, c.max_yaw_rate)),
                 float(np.clip(accel, *c.accel_range)))
 
-    def _hypotheses(self, manoeuvre: tuple[float, float] | None) -> list[tuple[float, float]]:
+    def _hypotheses(self, manoeuvre: tuple[float, float] | None) -> tuple[list[tuple[float, float]], bool]:
         """(yaw rate, acceleration) pairs an actor may go on with besides keeping its
-        velocity: keep turning at its speed, keep turning (or not) while changing speed."""
+        velocity, and whether keeping its velocity stays a likely track. Turning while
+        slowing is a turn (across the road at a junction, which takes a low speed): it
+        goes on turning, at its speed or still slowing, and a straight line at its speed
+        becomes the less likely track. Turning at a kept speed is a lane change or a
+        drift, which ends in a lane: its velocity kept stays the track (no rows). Changing
+        speed without turning: also at that acceleration."""
         if manoeuvre is None:
-            return []
+            return [], True
         c = self.cfg
         w, a = manoeuvre
-        turning = abs(w) >= c.min_yaw_rate
-        out = [(w, 0.0)] if turning else []
+        turning, slowing = abs(w) >= c.min_yaw_rate, a <= -c.min_accel
+        if turning and slowing:
+            return [(w, 0.0), (w, a)], False
         if abs(a) >= c.min_accel:
-            out.append((w if turning else 0.0, a))
-        return out
+            return [(0.0, a)], True
+        return [], True
 
     def _manoeuvre_track(self, xy0: np.ndarray, yaw0: float, v0: float, yaw_rate: float, accel: float,
                          off_road_axis: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
@@ -208,10 +214,13 @@ class ExpertPlanner:
         yaw_w = boxes[:, 6] + ego_yaw                                      # (N,)
         psi = np.repeat(yaw_w[:, None], xy.shape[1], axis=1)               # (N, K) world heading
         actor = list(range(len(boxes)))
+        unlikely: list[int] = []
         rows_xy, rows_psi = list(xy), list(psi)
         speed = np.hypot(*np.asarray(gt.velocities, dtype=float).T)
         for n, actor_id in enumerate(np.asarray(gt.ids).tolist()):
-            hypotheses = self._hypotheses(self._manoeuvre(int(actor_id), frame))
+            hypotheses, keeps_likely = self._hypotheses(self._manoeuvre(int(actor_id), frame))
+            if not keeps_likely:
+                unlikely.append(n)
             if hypotheses:
                 # Its heading off the road's axis (either way along it), in [-pi/2, pi/2].
                 off = float(wrap_angle(yaw_w[n] - frame.smooth_heading(frame.project(xy[n, 0])[0])))
@@ -222,9 +231,8 @@ class ExpertPlanner:
                 rows_psi.append(hpsi)
                 actor.append(n)
         xy, psi, actor = np.stack(rows_xy), np.stack(rows_psi), np.array(actor)
-        # An actor's velocity kept is its likely track unless a manoeuvre is seen.
         likely = np.ones(len(actor), dtype=bool)
-        likely[np.unique(actor[len(boxes):])] = False
+        likely[unlikely] = False
         s, l = frame.project(xy)                                           # (R, K)
         dpsi = psi - frame.heading(s)                                      # (R, K)
         for r in np.flatnonzero(self._follows_road(dpsi[:, 0], l[:, 0])):
