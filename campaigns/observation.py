@@ -58,8 +58,9 @@ def ego_state_of(world) -> EgoState:
 
 def predicted_ground_truth(world, ego2world: np.ndarray) -> GroundTruth:
     """Ground truth with predicted_xy: each actor's ground-truth state extrapolated at
-    constant velocity over T_MOT steps of 0.5 s, in the ego frame (what a careful driver
-    estimates; the scripted future is not revealed)."""
+    constant velocity over T_MOT steps of 0.5 s, in the ego frame (the scripted future is
+    not revealed). The expert adds to it the turns and speed changes it reads from the
+    actors' recent states (campaigns/planners/expert.py, ExpertPlanner._manoeuvre)."""
     gt = world.ground_truth()
     states = {a.actor_id: a for a in world.actor_states()}
     steps = PLAN_DT * np.arange(1, T_MOT + 1)                       # (T_MOT,)

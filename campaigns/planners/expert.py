@@ -7,14 +7,18 @@ runner). Each call:
 1. expresses ego and actors in route coordinates (s, l); an actor on the road heading along
    it follows the road: its predicted displacement, split into the road's tangent and
    normal where it is, is laid along the road's bends (a constant-velocity track is a
-   straight line in the world, which on a bend crosses the lanes);
+   straight line in the world, which on a bend crosses the lanes); an actor seen turning
+   while slowing over its last 1.5 s (yaw rate read against the road's heading, so that a
+   bend is no turn) is expected to go on turning (until across the road), at its speed or
+   still slowing, and its straight line becomes a less likely track;
 2. builds candidate lateral paths: stay on the current lane target, or move to a
    neighbouring lane (l = -3.5, +3.5) with a quintic lateral profile l(s) over a
    comfortable or an evasive length; paths that leave the road (road boundaries of the
    ground-truth map) are dropped;
 3. for each path, picks the gentlest longitudinal profile (track the cruise speed, else
    constant decelerations up to the braking limit) whose footprint keeps clear of every
-   actor's predicted footprint over the horizon (an s-t occupancy check);
+   actor's predicted footprint over the horizon (an s-t occupancy check), the likely tracks
+   a must, the less likely ones at a cost;
 4. chooses the cheapest path (braking hard, stopping, leaving the own lane, evasive
    length and switching target cost), with hysteresis so that it commits to a manoeuvre;
 5. samples the chosen (s(t), l(s)) at t + 0.5 ... 3.0 s and returns it in the ego frame.
