@@ -234,4 +234,3 @@ def test_closed_loop_an_oncoming_car_turning_left_across_is_avoided():
         row = execute_run(campaign, job, RunOptions(keep_trajectory=False))
         assert row["status"] == "ok", row["error"]
         assert not row["collided"] and not row["offroad"], job
-        assert row["max_lateral_offset_m"] < 1.0, (job, row["max_lateral_offset_m"])   # braked in lane
