@@ -40,6 +40,8 @@ class RunRequest:
     retry_errors: bool = False
     no_report: bool = False
     allow_incomplete: bool = False     # partial figures for a result with errors (metrics.aggregate)
+    reference_cache: str | None = None  # reference-rollout cache DIR; None: campaigns.references' default
+    no_reference_cache: bool = False   # simulate every reference afresh, store none
 
 
 def load_request_campaign(req: RunRequest) -> Campaign:
@@ -119,6 +121,7 @@ def run_campaign(req: RunRequest) -> int:
             check_identity(out, read_meta(out), identity)
     except StoreMismatch as exc:
         raise BadInput(str(exc)) from None
+    reference_cache = _reference_cache_dir(req)
     hooks_factory = None
     if req.rerun:
         from campaigns.recording import RerunRecorderFactory
@@ -140,12 +143,13 @@ def run_campaign(req: RunRequest) -> int:
         expected = max(len(jobs), int(store.meta().get("expected_runs", 0)))
         store.set_meta("expected_runs", str(expected))
         pending = store.pending(jobs, retry_errors=req.retry_errors)
-        options = RunOptions(hooks_factory=hooks_factory, torch_threads=req.torch_threads)
+        options = RunOptions(hooks_factory=hooks_factory, torch_threads=req.torch_threads,
+                             reference_cache=reference_cache)
         workers = req.workers if req.workers is not None else min(os.cpu_count() or 1, max(1, len(pending)))
         print(f"[campaign] {campaign.name}: {len(jobs)} runs, {len(jobs) - len(pending)} already done, "
               f"{len(pending)} to run on {'ray' if req.ray is not None else f'{workers} worker(s)'}; planner "
-              f"{campaign.planner.name}, controller {campaign.controller.name} -> {out}",
-              file=sys.stderr, flush=True)
+              f"{campaign.planner.name}, controller {campaign.controller.name} -> {out}; reference cache "
+              f"{reference_cache or 'off'}", file=sys.stderr, flush=True)
         start = time.perf_counter()
         # the rows kept from an earlier invocation count in the running scores
         to_run = {(j.scenario_id, j.run_index) for j in pending}
@@ -165,6 +169,19 @@ def run_campaign(req: RunRequest) -> int:
             progress.close()
         print(f"[campaign] {len(pending)} runs in {time.perf_counter() - start:.1f} s", file=sys.stderr)
     return _finish(out, req.no_report, req.allow_incomplete)
+
+
+def _reference_cache_dir(req: RunRequest) -> str | None:
+    """The reference cache DIR of a request (None: off); docs/campaigns.md, "References"."""
+    from campaigns.references import default_cache_dir
+    if req.no_reference_cache:
+        if req.reference_cache is not None:
+            raise BadInput("--reference-cache and --no-reference-cache exclude each other")
+        return None
+    path = Path(req.reference_cache).expanduser() if req.reference_cache is not None else default_cache_dir()
+    if path.exists() and not path.is_dir():
+        raise BadInput(f"reference cache {path} exists and is not a directory")
+    return str(path)
 
 
 def _finish(out: Path, no_report: bool, allow_incomplete: bool) -> int:

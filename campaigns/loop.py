@@ -7,7 +7,9 @@ Reference: the current rear-axle position at the planning time, then the waypoin
 t + 0.5 ... 3.0 s. Checks, the same for every caller: the planner period is a multiple
 of the tracker period (ValueError), the wall-clock deadline at every control step
 (RunTimeout), the planner returns a valid Plan (TypeError, ValueError), the ego state
-stays finite (worlds.PhysicsDivergence); a collision ends the loop.
+stays finite (worlds.PhysicsDivergence); a collision ends the loop. An `Extension`
+lets a run go on past its n_steps while the caller says so, capped (campaign runs: while
+a threat is unresolved, campaigns.run_length); without one the loop ends at n_steps.
 
 What differs per caller enters from outside: `observe` builds each plan time's
 Observation (and may end the loop there), `LoopHooks` see every plan, control step and
@@ -85,6 +87,16 @@ def plan_to_reference(plan: Plan, ego2world: np.ndarray, t: float) -> Reference:
     return Reference(t=np.concatenate([[t], t + PLAN_TIMES]), xy=np.concatenate([start, xy], axis=0))
 
 
+@dataclass(frozen=True)
+class Extension:
+    """Past n_steps the loop goes on while `unresolved()` is True, at most `max_steps`
+    more physics steps. It is asked at step n_steps and then at every control step (before
+    that step's work), so a run whose answer is False at n_steps ends exactly there."""
+
+    max_steps: int
+    unresolved: Callable[[], bool]
+
+
 @dataclass
 class LoopEnd:
     """How the loop ended, and what it measured on the way."""
@@ -100,8 +112,10 @@ class LoopEnd:
 
 def run_loop(world: Any, tracker: Tracker, planner: Planner, n_steps: int, observe: Observe, *,
              hooks: LoopHooks | None = None, plan_filter: PlanFilter | None = None,
-             deadline: float | None = None, on_start: Callable[[], None] | None = None) -> LoopEnd:
-    """Reset world, tracker and planner, then drive up to n_steps physics steps.
+             deadline: float | None = None, on_start: Callable[[], None] | None = None,
+             extension: Extension | None = None) -> LoopEnd:
+    """Reset world, tracker and planner, then drive n_steps physics steps (more while
+    `extension` says so).
 
     deadline: time.perf_counter() value past which the run raises RunTimeout (None: none).
     on_start: called after the resets, before the first step."""
@@ -117,7 +131,11 @@ def run_loop(world: Any, tracker: Tracker, planner: Planner, n_steps: int, obser
     end = LoopEnd(state=state, control_dt=rates.ctrl_every * rates.dt)
     reference, obstacles = None, None
     actuation = Actuation(0.0, 0.0)
-    for step in range(n_steps):
+    limit = n_steps + (max(0, extension.max_steps) if extension is not None else 0)
+    for step in range(limit):
+        if step >= n_steps and (step == n_steps or step % rates.ctrl_every == 0) \
+                and not extension.unresolved():
+            break
         if step % rates.ctrl_every == 0:
             t = float(world.time)
             if deadline is not None and time.perf_counter() > deadline:

@@ -2,14 +2,19 @@
 
 `execute_run(campaign, job, options)` draws the run's jitter, drives the `no_action`
 reference through the campaign's tracker on the physical car (redrawing threat draws
-whose reference run does not collide), drives the campaign's planner on the same draw,
-and returns one `runs` row. Run errors (planner exception, NaN plan, physics divergence,
-wall-clock timeout, no colliding reference draw) become an `error` row, never an
-exception.
+whose reference run does not collide), then the `expert` reference on the accepted draw,
+then the campaign's planner on the same draw, and returns one `runs` row. The two
+references come from the reference cache when it has them (campaigns.references). Run
+errors (planner exception, NaN plan, physics divergence, wall-clock timeout, no colliding
+reference draw) become an `error` row, never an exception.
+
+Run length (campaigns.run_length): a run past duration_s goes on while a target is
+unresolved, capped; the expert reference always runs to the cap (it measures the distance
+a careful driver covers by any time the planner's run may end).
 
 The loop itself (time ownership, plan -> reference, the period, divergence and timeout
-checks) is campaigns.loop's, shared with data generation; this module adds what a
-campaign run measures (`_RunMetrics`) and the safety layer.
+checks) is campaigns.loop's, shared with data generation (which keeps its own fixed
+length); this module adds what a campaign run measures (`_RunMetrics`) and the safety layer.
 """
 
 from __future__ import annotations
@@ -28,10 +33,12 @@ from bridgead.interface import Planner
 from bridgead.planar import corners_distance, rectangle
 from campaigns.hooks import RunHooks
 from campaigns.jobs import RunJob, draw_rng
-from campaigns.loop import LoopHooks, run_loop
+from campaigns.loop import Extension, LoopHooks, run_loop
 from campaigns.metrics import nns as nns_score
 from campaigns.observation import build_observation
 from campaigns.planners import build_planner, needs_images
+from campaigns.references import ReferenceCache, default_cache_dir, reference_key, tracker_identity
+from campaigns.run_length import EXTENSION_CAP_S, ThreatWatch, extension_steps
 from campaigns.safety import build_safety
 from campaigns.schema import THREAT_TYPES, Campaign, ScenarioSpec
 
@@ -50,6 +57,8 @@ class RunOptions:
     timeout_s: float | None = None          # per-run wall clock; None: the campaign's run_timeout_s
     keep_trajectory: bool = True            # return "_trajectory" with the row (for plots)
     torch_threads: int = 1
+    # Reference cache DIR (campaigns.references); None: no cache. Default: the environment's.
+    reference_cache: str | None = field(default_factory=lambda: str(default_cache_dir()))
 
 
 @dataclass
@@ -163,10 +172,18 @@ def _build_safety(spec: dict[str, Any]):
     return build_safety(spec)
 
 
+END_RULES = ("threat", "cap")
+
+
 def simulate(campaign: Campaign, scenario: ScenarioSpec, draw: Draw, planner, deadline: float,
-             hooks: RunHooks | None = None, safety=None, job: RunJob | None = None) -> SimResult:
+             hooks: RunHooks | None = None, safety=None, job: RunJob | None = None,
+             end_rule: str = "threat") -> SimResult:
     """Drive one run through the shared loop (campaigns.loop); raises on run errors (the
-    caller turns them into error rows)."""
+    caller turns them into error rows). end_rule "threat": past duration_s while a target
+    is unresolved (campaigns.run_length), capped; "cap": always to the cap (the expert
+    reference)."""
+    if end_rule not in END_RULES:
+        raise ValueError(f"end_rule must be one of {END_RULES}, got {end_rule!r}")
     from controllers import build_tracker
     from worlds import build_world
 
@@ -184,12 +201,20 @@ def simulate(campaign: Campaign, scenario: ScenarioSpec, draw: Draw, planner, de
         traj_every = max(1, int(round(1.0 / (TRAJECTORY_HZ * dt))))
         target_id = next((i + 1 for i, a in enumerate(scenario.actors) if a.target), None)
 
+        n_extra = extension_steps(dt)
+        if end_rule == "cap":
+            extension = Extension(n_extra, lambda: True)
+        else:
+            watch = ThreatWatch(world, n_steps * dt, (n_steps + n_extra) * dt)
+            extension = Extension(n_extra, watch.unresolved) if watch.targets else None
+
         res = SimResult()
         metrics = _RunMetrics(world, route, target_id, traj_every, res, hooks)
         end = run_loop(world, tracker, planner, n_steps,
                        lambda step, t: build_observation(world, route, privileged, images),
                        hooks=metrics, plan_filter=safety, deadline=deadline,
-                       on_start=None if hooks is None else lambda: hooks.on_start(world, scenario, job))
+                       on_start=None if hooks is None else lambda: hooks.on_start(world, scenario, job),
+                       extension=extension)
         state = end.state
         res.control_dt, res.tracker_fallbacks = end.control_dt, end.tracker_fallbacks
         res.planner_ms, res.controller_ms, res.render_ms = end.planner_ms, end.controller_ms, end.render_ms
@@ -248,6 +273,13 @@ def _max_jerk(t: np.ndarray, v: np.ndarray) -> float:
 def _distance_driven(res: SimResult, until: float) -> float:
     s = np.interp(until, res.times, res.s_route)
     return float(s - res.s_route[0])
+
+
+def _expert_distance(expert: SimResult, until: float) -> float:
+    """Distance the expert reference drove by time `until`. It runs to the cap, so it
+    covers any end time of the planner's run, unless it collided earlier: then its
+    distance at the collision is held (it got no further)."""
+    return _distance_driven(expert, min(until, float(expert.times[-1])))
 
 
 def _reference_distance(ref: SimResult, until: float, cruise: float) -> float:
@@ -315,6 +347,34 @@ def worker_planner(spec: dict[str, Any]) -> Planner:
     return planner
 
 
+def reference_rollout(kind: str, campaign: Campaign, scenario: ScenarioSpec, seed: int, draw: Draw,
+                      deadline: float, cache: ReferenceCache | None) -> SimResult:
+    """The `no_action` or `expert` reference of a draw: from the cache when it holds it,
+    else simulated (and stored). Only finished rollouts are stored: a run error raises."""
+    from campaigns.planners.expert import ExpertPlanner
+    from campaigns.planners.simple import NoActionPlanner
+
+    planners = {"no_action": (NoActionPlanner, "threat"), "expert": (ExpertPlanner, "cap")}
+    if kind not in planners:
+        raise ValueError(f"unknown reference {kind!r}; known: {', '.join(planners)}")
+    planner_cls, end_rule = planners[kind]
+    key = None
+    if cache is not None:
+        key = reference_key(kind, end_rule, scenario, seed, draw.attempt, campaign.duration_of(scenario),
+                            EXTENSION_CAP_S, tracker_identity(campaign.controller.name,
+                                                              campaign.controller.config))
+        hit = cache.get(key)
+        if isinstance(hit, SimResult):
+            return hit
+    res = simulate(campaign, scenario, draw, planner_cls(), deadline, end_rule=end_rule)
+    if key is not None:
+        try:
+            cache.put(key, res)
+        except OSError:   # a cache that cannot be written costs time, never the run
+            pass
+    return res
+
+
 def execute_run(campaign: Campaign, job: RunJob, options: RunOptions | None = None) -> dict[str, Any]:
     """One run and its reference; returns a `runs` row (never raises for run errors)."""
     options = options or RunOptions()
@@ -326,22 +386,26 @@ def execute_run(campaign: Campaign, job: RunJob, options: RunOptions | None = No
     try:
         deadline = wall0 + budget
         is_threat = scenario.type in THREAT_TYPES
-        from campaigns.planners.simple import NoActionPlanner
+        cache = ReferenceCache(options.reference_cache) if options.reference_cache else None
 
         # 1. The no_action reference (redrawn until it collides, for threat families).
         ref = None
         for attempt in range(campaign.max_redraws + 1 if is_threat else 1):
             draw = draw_jitter(scenario, job.seed, attempt)
-            ref = simulate(campaign, scenario, draw, NoActionPlanner(), deadline)
+            ref = reference_rollout("no_action", campaign, scenario, job.seed, draw, deadline, cache)
             if ref.collided or not is_threat:
                 break
         row.update(_jitter_columns(scenario, draw))
-        row["ref_wall_s"] = ref.wall_s
+        row["ref_wall_s"] = time.perf_counter() - wall0
         if is_threat and not ref.collided:
             raise ReferenceMissError(
                 f"no_action did not collide in {campaign.max_redraws + 1} jitter draws: the scenario's "
                 f"threat is not timed to hit the ego (see docs/campaigns.md, redraw sweep)")
         v_r = float(ref.collision.impact_speed) if ref.collided else None
+        # 1b. The expert reference on the accepted draw (the progress reference).
+        ref0 = time.perf_counter()
+        expert = reference_rollout("expert", campaign, scenario, job.seed, draw, deadline, cache)
+        row["ref_wall_s"] += time.perf_counter() - ref0
 
         # 2. The planner under test on the same draw (no_action is its own reference).
         safety = None
@@ -365,14 +429,16 @@ def execute_run(campaign: Campaign, job: RunJob, options: RunOptions | None = No
         end = res.sim_time
         dist = _distance_driven(res, end)
         ref_dist = _reference_distance(ref, end, scenario.ego.speed_mps)
+        expert_dist = _expert_distance(expert, end)
         target_id = next((i + 1 for i, a in enumerate(scenario.actors) if a.target), None)
         row.update(_collision_columns(res, target_id))
         row.update({
             "status": "ok",
             "v_r": v_r,
             "nns": nns_score(res.collided, row["v_i"], v_r) if is_threat else None,
-            "progress": dist / ref_dist if ref_dist > 1e-6 else None,
-            "distance_m": dist, "ref_distance_m": ref_dist, "sim_time_s": end,
+            "progress": dist / expert_dist if expert_dist > 1e-6 else None,
+            "distance_m": dist, "ref_distance_m": ref_dist, "expert_distance_m": expert_dist,
+            "sim_time_s": end,
             "offroad": res.offroad_steps > 0, "offroad_time_s": res.offroad_steps * res.control_dt,
             "min_target_distance_m": res.min_target_distance,
             "max_abs_jerk_mps3": res.max_abs_jerk, "max_lat_accel_mps2": res.max_lat_accel,

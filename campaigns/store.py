@@ -41,9 +41,10 @@ COLUMNS: tuple[tuple[str, str], ...] = (
     ("v_i", "REAL"),                       # impact speed, m/s
     ("v_r", "REAL"),                       # reference (no_action) impact speed, m/s
     ("nns", "REAL"),                       # NULL for control runs
-    ("progress", "REAL"),
+    ("progress", "REAL"),                  # distance_m / expert_distance_m
     ("distance_m", "REAL"),                # along the route
     ("ref_distance_m", "REAL"),            # no_action's distance in the same time
+    ("expert_distance_m", "REAL"),         # the expert reference's distance in the same time
     ("sim_time_s", "REAL"),
     ("offroad", "INTEGER"),
     ("offroad_time_s", "REAL"),

@@ -131,3 +131,97 @@ def test_no_action_needs_few_redraws_on_every_shipped_threat():
         for sid, s in out["by_scenario"].items():
             assert s["failed"] == 0, sid
     assert total_redraws * 5 <= total_draws, (total_redraws, total_draws)
+
+
+# ---------------------------------------------------------------------- run length
+
+LATE = """\
+name: late-threats
+seed: 1
+runs_per_scenario: 1
+duration_s: 2
+planner: {name: no_action}
+controller: {name: mpc}
+scenarios:
+  - id: head-on-late
+    type: frontal
+    world: straight
+    ego: {speed_mps: 10}
+    actors:   # 8 m/s towards the ego: it arrives well after duration_s
+      - {kind: car, target: true, waypoints: [[0, 70, 0], [10, -10, 0]]}
+  - id: crossing
+    type: vru
+    world: straight
+    ego: {speed_mps: 10}
+    actors:   # walks across the ego's lane 40 m ahead: in its path at 2 s, clear by about 4 s
+      - {kind: pedestrian, target: true, waypoints: [[0, 40, -6.0], [6, 40, 6.0]]}
+"""
+
+
+@pytest.fixture(scope="module")
+def late():
+    return parse_campaign(LATE, "late.yaml")
+
+
+def _stop_run(campaign, scenario_id: str):
+    import time
+
+    from campaigns.planners.simple import StopPlanner
+    from campaigns.runner import draw_jitter, simulate
+    sc = campaign.scenario(scenario_id)
+    return simulate(campaign, sc, draw_jitter(sc, 0, 0), StopPlanner(), time.perf_counter() + 600)
+
+
+def test_a_threat_that_arrives_after_duration_s_still_collides(late):
+    """Braking to a standstill at once does not escape an oncoming car that arrives after
+    duration_s: the run goes on while the car is in the ego's path, and the impact counts."""
+    from campaigns.run_length import EXTENSION_CAP_S
+    res = _stop_run(late, "head-on-late")
+    assert res.collided
+    assert 2.0 < res.collision.time < 2.0 + EXTENSION_CAP_S
+    assert res.collision.impact_speed == pytest.approx(8.0, abs=0.5)   # the car's speed: the ego stands
+    row = execute_run(late, plan_jobs(late)[0], RunOptions(keep_trajectory=False))
+    assert row["status"] == "ok", row["error"]
+    assert row["collided"] and row["collision_time_s"] > 2.0   # no_action too, in the extension
+
+
+def test_a_target_that_has_crossed_the_path_ends_the_run(late):
+    from campaigns.run_length import EXTENSION_CAP_S
+    res = _stop_run(late, "crossing")
+    assert not res.collided
+    # The pedestrian's far side (l = +0.3 m) clears the ego's band (|l| <= 0.93 + 0.5 m) at
+    # about t = 3.8 s: the run ends there, past duration_s and before the cap.
+    assert 3.0 < res.sim_time < 4.5 < 2.0 + EXTENSION_CAP_S, res.sim_time
+
+
+def test_a_run_without_a_threat_in_its_path_ends_at_duration_s(head_on):
+    job = [j for j in plan_jobs(head_on) if j.scenario_id == "miss"][0]
+    sc = head_on.scenario("miss")
+    import time
+
+    from campaigns.planners.simple import NoActionPlanner
+    from campaigns.runner import draw_jitter, simulate
+    res = simulate(head_on, sc, draw_jitter(sc, job.seed, 0), NoActionPlanner(), time.perf_counter() + 600)
+    assert res.sim_time == pytest.approx(6.0)             # the car in the far lane is clear
+
+
+def test_the_threat_watch_in_route_coordinates():
+    """ThreatWatch's rule on hand-placed targets: ahead in the band, beside it, behind."""
+    from campaigns.run_length import ThreatWatch
+    from worlds import ActorSpec, build_world
+
+    def unresolved(s: float, l: float, waypoints=None) -> bool:
+        wps = waypoints or [(0.0, s, l)]
+        world = build_world("straight", actors=[ActorSpec(kind="car", waypoints=wps, target=True)],
+                            ego_speed=0.0, render_size=None)
+        try:
+            return ThreatWatch(world, 0.0, 2.0).unresolved()
+        finally:
+            world.close()
+
+    assert unresolved(30.0, 0.0)                  # stopped in the lane ahead: never resolved
+    assert not unresolved(30.0, 3.5)              # stopped in the next lane: clear of the path
+    assert unresolved(30.0, 2.2)                  # its near side (2.2 - 0.93 m) is inside the margin
+    assert not unresolved(-10.0, 0.0)             # behind the ego, not closing in
+    assert unresolved(-10.0, 0.0, [(0.0, -10.0, 0.0), (2.0, 10.0, 0.0)])   # closing in from behind
+    assert unresolved(30.0, 3.5, [(0.0, 30.0, 3.5), (1.5, 20.0, 0.0)])     # about to cut in

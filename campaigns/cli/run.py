@@ -36,6 +36,13 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--allow-incomplete", action="store_true",
                         help="give partial figures for a result with failed runs (each counts as a "
                              "collision scoring 0); without it such a result's scores are null")
+    cache = parser.add_mutually_exclusive_group()
+    cache.add_argument("--reference-cache", metavar="DIR", default=None,
+                       help="cache of the no_action and expert reference rollouts, shared by every "
+                            "planner and campaign (default: $BRIDGEAD_REFERENCE_CACHE, else "
+                            "~/.cache/bridgead/references)")
+    cache.add_argument("--no-reference-cache", action="store_true",
+                       help="simulate every reference rollout afresh and store none")
 
 
 def main(args: argparse.Namespace) -> int:
@@ -45,7 +52,8 @@ def main(args: argparse.Namespace) -> int:
                          controller=args.controller, runs=args.runs, safety=args.safety,
                          workers=args.workers, torch_threads=args.torch_threads, ray=args.ray,
                          rerun=args.rerun, retry_errors=args.retry_errors, no_report=args.no_report,
-                         allow_incomplete=args.allow_incomplete)
+                         allow_incomplete=args.allow_incomplete, reference_cache=args.reference_cache,
+                         no_reference_cache=args.no_reference_cache)
     try:
         return run_campaign(request)
     except BadInput as exc:
