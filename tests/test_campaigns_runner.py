@@ -50,7 +50,9 @@ def test_reference_impact_speed_of_a_head_on_is_the_closing_speed(head_on):
     assert row["v_r"] == pytest.approx(18.0, abs=0.3)
     assert row["v_i"] == pytest.approx(row["v_r"])          # no_action is its own reference
     assert row["nns"] == pytest.approx(0.0, abs=0.1)
-    assert row["progress"] == pytest.approx(1.0)
+    assert row["distance_m"] == row["ref_distance_m"]
+    # progress is relative to the expert reference, which brakes and swerves for the car
+    assert row["progress"] == pytest.approx(row["distance_m"] / row["expert_distance_m"])
     assert row["redraws"] == 0
 
 
@@ -99,7 +101,9 @@ def test_expert_avoids_stationary_obstacles_and_drives_on(ncap_expert):
         assert row["status"] == "ok", row["error"]
         assert not row["collided"], (job.scenario_id, row["v_i"])
         assert row["nns"] == 5.0
-        assert row["progress"] >= 0.8, (job.scenario_id, row["progress"])   # passed it, did not stop
+        # passed it, did not stop: against no_action's distance (progress is the expert's own: 1)
+        assert row["distance_m"] >= 0.8 * row["ref_distance_m"], job.scenario_id
+        assert row["progress"] == 1.0
         assert not row["offroad"], job.scenario_id
         assert row["max_lateral_offset_m"] > 1.5, job.scenario_id        # it swerved around
 
@@ -114,7 +118,8 @@ def test_expert_keeps_cruising_on_control_runs(ncap_expert):
         row = execute_run(ncap_expert, job, RunOptions(keep_trajectory=False))
         assert row["status"] == "ok", row["error"]
         assert not row["collided"] and not row["offroad"], job.scenario_id
-        assert row["progress"] == pytest.approx(1.0, abs=0.1), (job.scenario_id, row["progress"])
+        cruise = row["distance_m"] / row["ref_distance_m"]       # against no_action's distance
+        assert cruise == pytest.approx(1.0, abs=0.1), (job.scenario_id, cruise)
         assert row["nns"] is None
         assert row["max_lateral_offset_m"] < 0.8, job.scenario_id       # stayed in its lane
 

@@ -88,3 +88,34 @@ def test_the_loop_ends_at_a_collision_and_when_observe_says_so():
         assert world.time == pytest.approx(1.0)
     finally:
         world.close()
+
+
+def test_an_extension_keeps_the_loop_going_while_unresolved_capped():
+    from campaigns.loop import Extension
+    from campaigns.observation import build_observation
+    from campaigns.planners import build_planner
+    from controllers import build_tracker
+    from worlds import build_world
+
+    world = build_world("straight", route="straight", actors=[], ego_speed=5.0, render_size=(64, 32))
+    try:
+        def run(unresolved_until: float, max_steps: int) -> tuple[float, list[float]]:
+            asked: list[float] = []
+
+            def unresolved() -> bool:
+                asked.append(world.time)
+                return world.time < unresolved_until - 1e-9
+
+            run_loop(world, build_tracker("mpc"), build_planner("no_action"), 250,
+                     lambda step, t: build_observation(world, world.route, True, False),
+                     extension=Extension(max_steps, unresolved))
+            return world.time, asked
+
+        t, asked = run(0.0, 1000)                 # resolved at n_steps: ends exactly there
+        assert t == pytest.approx(0.5) and asked == pytest.approx([0.5])
+        t, asked = run(0.8, 1000)                 # asked at n_steps, then at every control step
+        assert t == pytest.approx(0.8) and asked == pytest.approx([0.5, 0.55, 0.6, 0.65, 0.7, 0.75, 0.8])
+        t, _ = run(99.0, 100)                     # never resolved: the cap (100 steps of 2 ms)
+        assert t == pytest.approx(0.7)
+    finally:
+        world.close()
