@@ -9,11 +9,15 @@ Figures (medians over repeated runs; `quick` repeats less):
   shipped checkpoint when there is one, else untrained weights, which cost the same);
 - closed_loop_wall_per_sim_s: the bridgead figure where the model is available, else the
   expert_render one (closed_loop_planner says which);
-- campaign_wall_s_per_run_bridgead: steady-state wall seconds per run (with its no_action
-  reference) of ncap.yaml runs with the shipped model: runs 0-3 (0-1 with quick) of two
-  scenarios on one worker, through the real executor;
+- campaign_wall_s_per_run_bridgead_cold / _warm: steady-state wall seconds per run of
+  ncap.yaml runs with the shipped model (runs 0-3, 0-1 with quick, of two scenarios on one
+  worker, through the real executor), each with its references (no_action and expert):
+  first with an empty reference cache (cold: every reference simulated and stored), then
+  the same runs again with the cache it filled (warm: the references read back; what a
+  second planner on the same campaign pays). campaign_wall_s_per_run_bridgead is the cold
+  figure (every run pays its references, as before the cache);
 - ncap_*: throughput of campaigns/ncap.yaml with the expert, estimated from a subset (run
-  0 of every 2nd scenario, every 6th with quick; each run with its no_action reference)
+  0 of every 2nd scenario, every 6th with quick; each run with its references, no cache)
   driven through the real executor with 1 and 2 worker processes: steady-state wall per
   run (the first row of each worker, which carries its start-up, is left out) x the
   file's runs.
@@ -60,23 +64,34 @@ def _bridgead_planner():
 
 
 def _throughput(campaign, workers: int, every: int, scenarios: tuple[str, ...] | None = None,
-                runs: int = 1) -> tuple[float, int]:
+                runs: int = 1, reference_cache: str | None = None) -> tuple[float, int]:
     """Steady-state wall seconds per run: the rows after the first `workers` ones (which
     carry the workers' start-up, spawn, imports and checkpoint load) over the time they
-    took. Jobs: runs 0 .. runs-1 of every `every`-th scenario (of `scenarios` only, if given)."""
+    took. Jobs: runs 0 .. runs-1 of every `every`-th scenario (of `scenarios` only, if given).
+    reference_cache: the reference cache DIR the runs use (None: none)."""
     from campaigns.executors import run_local
     from campaigns.store import ResultsStore
     ids = [sc.id for sc in campaign.scenarios if scenarios is None or sc.id in scenarios][::every]
     jobs = [j for j in plan_jobs(campaign) if j.run_index < runs and j.scenario_id in ids]
     stamps: list[float] = []
     with tempfile.TemporaryDirectory() as tmp, ResultsStore(tmp) as store:
-        run_local(jobs, campaign, RunOptions(keep_trajectory=False), store, workers=workers,
+        options = RunOptions(keep_trajectory=False, reference_cache=reference_cache)
+        run_local(jobs, campaign, options, store, workers=workers,
                   on_row=lambda row: stamps.append(time.perf_counter()))
         errors = sum(1 for r in store.rows() if r["status"] != "ok")
     if errors:
         raise RuntimeError(f"{errors} of {len(jobs)} benchmark runs failed")
     k = min(workers, len(stamps) - 1)
     return (stamps[-1] - stamps[k - 1]) / (len(stamps) - k), len(jobs)
+
+
+def cold_warm(campaign, scenarios: tuple[str, ...], runs: int) -> dict[str, float]:
+    """Wall seconds per run of the same jobs with an empty reference cache, then with the
+    cache that first pass filled (one worker)."""
+    with tempfile.TemporaryDirectory() as cache:
+        cold, n = _throughput(campaign, 1, 1, scenarios=scenarios, runs=runs, reference_cache=cache)
+        warm, _ = _throughput(campaign, 1, 1, scenarios=scenarios, runs=runs, reference_cache=cache)
+    return {"cold": cold, "warm": warm, "runs": n}
 
 
 def section(quick: bool) -> dict:
@@ -95,14 +110,16 @@ def section(quick: bool) -> dict:
     total = len(plan_jobs(ncap))
     every = 6 if quick else 2
     for workers in (1, 2):
-        per_run, n = _throughput(ncap, workers, every)
+        per_run, n = _throughput(ncap, workers, every, reference_cache=None)
         out[f"ncap_wall_s_per_run_{workers}_workers"] = per_run
         out[f"ncap_est_wall_s_{workers}_workers"] = per_run * total
     out["ncap_runs"] = total
     out["ncap_subset_runs"] = n
     if DEFAULT_CHECKPOINT.is_file():
         model = load_campaign(NCAP).with_overrides(planner="bridgead")
-        per_run, n = _throughput(model, 1, 1, scenarios=BRIDGEAD_SCENARIOS, runs=2 if quick else 4)
-        out["campaign_wall_s_per_run_bridgead"] = per_run
-        out["campaign_bridgead_runs"] = n
+        cw = cold_warm(model, BRIDGEAD_SCENARIOS, runs=2 if quick else 4)
+        out["campaign_wall_s_per_run_bridgead_cold"] = cw["cold"]
+        out["campaign_wall_s_per_run_bridgead_warm"] = cw["warm"]
+        out["campaign_wall_s_per_run_bridgead"] = cw["cold"]
+        out["campaign_bridgead_runs"] = cw["runs"]
     return out
