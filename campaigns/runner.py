@@ -23,6 +23,7 @@ import json
 import math
 import time
 import traceback
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -370,8 +371,8 @@ def reference_rollout(kind: str, campaign: Campaign, scenario: ScenarioSpec, see
     if key is not None:
         try:
             cache.put(key, res)
-        except OSError:   # a cache that cannot be written costs time, never the run
-            pass
+        except (OSError, TypeError, ValueError) as exc:   # a cache failure costs time, never the run
+            warnings.warn(f"reference cache: not stored ({type(exc).__name__}: {exc})", stacklevel=2)
     return res
 
 
@@ -389,14 +390,14 @@ def execute_run(campaign: Campaign, job: RunJob, options: RunOptions | None = No
         cache = ReferenceCache(options.reference_cache) if options.reference_cache else None
 
         # 1. The no_action reference (redrawn until it collides, for threat families).
-        ref = None
+        ref, ref0 = None, time.perf_counter()
         for attempt in range(campaign.max_redraws + 1 if is_threat else 1):
             draw = draw_jitter(scenario, job.seed, attempt)
             ref = reference_rollout("no_action", campaign, scenario, job.seed, draw, deadline, cache)
             if ref.collided or not is_threat:
                 break
         row.update(_jitter_columns(scenario, draw))
-        row["ref_wall_s"] = time.perf_counter() - wall0
+        row["ref_wall_s"] = time.perf_counter() - ref0     # both references, cache reads included
         if is_threat and not ref.collided:
             raise ReferenceMissError(
                 f"no_action did not collide in {campaign.max_redraws + 1} jitter draws: the scenario's "

@@ -201,3 +201,12 @@ def test_run_cli_cache_options(campaign, tmp_path):
     with pytest.raises(BadInput, match="not a directory"):
         run_campaign(RunRequest(campaign=str(path), out=str(tmp_path / "c"),
                                 reference_cache=str(tmp_path / "file")))
+
+
+def test_a_cache_that_cannot_be_written_costs_the_run_nothing(campaign, tmp_path):
+    blocked = tmp_path / "not_a_dir"
+    blocked.write_text("")
+    job = plan_jobs(campaign)[0]
+    with pytest.warns(UserWarning, match="reference cache: not stored"):
+        row = execute_run(campaign, job, RunOptions(keep_trajectory=False, reference_cache=str(blocked)))
+    assert row["status"] == "ok", row["error"]
