@@ -108,10 +108,9 @@ def driving_direction_compliance(oncoming_time_s: float) -> float:
 
 
 def progress_reference_m(row: Mapping[str, Any]) -> float | None:
-    """The distance ego progress is relative to: the expert's (`expert_distance_m`); rows
-    written before the expert reference existed fall back to no_action's (`ref_distance_m`)."""
-    ref = row.get("expert_distance_m")
-    return row.get("ref_distance_m") if ref is None else ref
+    """The distance ego progress is relative to: the expert reference rollout's
+    (`expert_distance_m`, by the end time of the planner's run)."""
+    return row.get("expert_distance_m")
 
 
 def ego_progress(distance_m: float, reference_m: float) -> float:

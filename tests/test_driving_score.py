@@ -101,13 +101,10 @@ def test_standing_still_does_not_pay():
     assert _score(distance_m=15.0) == 0.0 < _score(distance_m=15.0, expert_distance_m=60.0)
 
 
-def test_progress_against_a_short_reference_counts_as_full_and_the_fallback_reference():
+def test_progress_is_against_the_expert_and_a_short_reference_counts_as_full():
     assert ego_progress(0.0, 4.0) == 1.0                   # NAVSIM: reference under 5 m
     assert _score(distance_m=0.5, expert_distance_m=3.0) == pytest.approx(1.0)
     assert progress_reference_m({"expert_distance_m": 50.0, "ref_distance_m": 70.0}) == 50.0
-    assert progress_reference_m({"ref_distance_m": 70.0}) == 70.0          # rows without the expert
-    assert driving_score_columns({k: v for k, v in _run(distance_m=35.0).items()
-                                  if k != "expert_distance_m"})["ds_ego_progress"] == pytest.approx(35 / 96)
 
 
 def test_comfort_uses_nuplans_bounds():
