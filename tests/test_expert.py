@@ -234,3 +234,92 @@ def test_closed_loop_an_oncoming_car_turning_left_across_is_avoided():
         row = execute_run(campaign, job, RunOptions(keep_trajectory=False))
         assert row["status"] == "ok", row["error"]
         assert not row["collided"] and not row["offroad"], job
+
+
+# ---------------------------------------------------------------- speed through turns
+# The junction turns (15 m left, 12 m right radius): the speed limit v^2 kappa <= max_lat_accel
+# was planned, but the cruise option tracked the limit at the car's own station with a
+# proportional gain, so it lagged it and entered the turn at 7.1-7.2 m/s instead of 6.7 / 6.0
+# (4.0-4.8 m/s^2 planned, 3.9-4.9 driven, beyond nuPlan's comfort bound 4.89 with the jerk).
+
+@pytest.mark.parametrize("route_name", ["left", "right"])
+def test_the_cruise_option_meets_the_turn_speed_limit(route_name):
+    from worlds.layouts import make_junction
+    frame = RouteFrame(route_ahead(make_junction().routes[route_name], 0.0))
+    expert = ExpertPlanner()
+    limit = expert._speed_limit(frame, 0.0, 8.0)
+    heading = np.unwrap(frame.heading(frame.s[:-1] + 1e-6))
+    kappa = np.abs(np.gradient(heading, limit[0]))
+    s, v, a, lat = 0.0, 8.0, 0.0, []
+    for _ in range(150):   # replanned every 0.1 s, the car driving option 0 exactly
+        prof = expert._profiles(v, 8.0, limit, s, a)[0]
+        ds = prof[1]
+        v_new = 2 * ds / expert.cfg.dt - v
+        a = (v_new - v) / expert.cfg.dt
+        s, v = s + ds, v_new
+        lat.append(v * v * float(np.interp(s, limit[0], kappa)))
+    assert max(lat) <= expert.cfg.max_lat_accel * 1.12, max(lat)   # 4.0 / 4.8 before
+
+
+def test_the_cruise_option_changes_its_acceleration_gradually():
+    expert = ExpertPlanner()
+    c = expert.cfg
+    s = expert._profiles(8.0, 12.0, None, 0.0, a0=-0.5)[0]
+    acc = np.diff(s, 2) / c.dt**2
+    assert acc[0] == pytest.approx(-0.5 + c.cruise_jerk * c.dt, abs=0.15)   # from braking, not a snap
+    assert np.abs(np.diff(acc)).max() <= c.cruise_jerk * c.dt + 1e-6
+    assert acc.max() == pytest.approx(c.max_accel, abs=0.05)
+
+
+def test_closed_loop_junction_turns_stay_comfortable():
+    campaign = parse_campaign(NCAP.read_text(), str(NCAP))
+    scenarios = [s for s in campaign.scenarios if s.id in ("control-junction-left", "control-junction-right")]
+    campaign = campaign.with_overrides(planner="expert", runs=1).model_copy(update={"scenarios": scenarios})
+    for job in plan_jobs(campaign):
+        row = execute_run(campaign, job, RunOptions(keep_trajectory=False))
+        assert row["status"] == "ok", row["error"]
+        assert not row["collided"] and not row["offroad"], job
+        assert row["comfort_max_abs_lat_accel_mps2"] < 4.0, (job, row["comfort_max_abs_lat_accel_mps2"])
+        assert row["ds_comfort"] == 1.0, job
+
+
+# ---------------------------------------------------------------- passing a stopped car
+# stationary-car-yawed / -junction: a stopped car yawed across the lane line pokes 0.4-0.6 m
+# into the outer lane; the outer lane's centre left 0.3-0.45 m beside it (below lat_margin),
+# so the only clear path without a stop was the oncoming lane, driven for 3.8 s. The outer
+# lane's kerb side (l = -4.1) leaves 0.9-1.1 m: a careful driver passes there.
+
+def _stopped_car_observation(l_car: float, yaw_deg: float, s_car: float = 40.0) -> Observation:
+    route = make_straight().routes["straight"]
+    e2w = np.eye(4)
+    e2w[:2, 3] = np.asarray(route.position(0.0, 0.0))
+    yaw = route.heading_at(0.0)
+    e2w[:2, :2] = [[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]]
+    centre = (np.asarray(route.position(s_car, l_car)) - e2w[:2, 3]) @ e2w[:2, :2]
+    box = [centre[0], centre[1], 0.75, 4.5, 1.9, 1.5, np.radians(yaw_deg)]
+    pred = np.repeat(centre[None], T_MOT, axis=0)
+    gt = GroundTruth(boxes=np.array([box]), classes=["car"], velocities=np.zeros((1, 2)),
+                     ids=np.array([3]), is_target=np.array([True]), predicted_xy=pred[None])
+    ego = EgoState(speed=10.0, velocity=np.array([10.0, 0.0]), acceleration=np.zeros(2),
+                   yaw_rate=0.0, canbus=np.zeros(16))
+    return Observation(timestamp=0.0, images={}, calibration={}, ego2world=e2w, ego_state=ego,
+                       route=route_ahead(route, 0.0), command=Command.STRAIGHT, ground_truth=gt)
+
+
+@pytest.mark.parametrize(("l_car", "yaw_deg"), [(-0.1, 35.0), (-0.37, -30.0), (0.0, 0.0)])
+def test_a_stopped_car_is_passed_on_the_outer_lane_when_it_is_free(l_car, yaw_deg):
+    expert = ExpertPlanner()
+    expert.plan(_stopped_car_observation(l_car, yaw_deg))
+    assert expert.last_choice["target_l"] < -1.75, expert.last_choice   # not the oncoming lane
+    assert expert.last_choice["option"] == 0                             # without braking
+
+
+def test_closed_loop_the_yawed_stopped_car_is_passed_without_the_oncoming_lane():
+    campaign = parse_campaign(NCAP.read_text(), str(NCAP))
+    scenarios = [s for s in campaign.scenarios if s.id in ("stationary-car-yawed", "stationary-car-junction")]
+    campaign = campaign.with_overrides(planner="expert", runs=1).model_copy(update={"scenarios": scenarios})
+    for job in plan_jobs(campaign):
+        row = execute_run(campaign, job, RunOptions(keep_trajectory=False))
+        assert row["status"] == "ok", row["error"]
+        assert not row["collided"] and not row["offroad"], job
+        assert row["oncoming_time_s"] == 0.0, (job, row["oncoming_time_s"])

@@ -38,7 +38,11 @@ from controllers.interface import wrap_angle
 
 @dataclass(frozen=True)
 class ExpertConfig:
-    lane_offsets: tuple[float, ...] = (0.0, -3.5, 3.5)   # m, lanes next to the reference lane
+    # m, lateral targets: the reference lane, its neighbours, and the outer lane's kerb side
+    # (-4.1: 0.2 m from the kerb at -5.25): a stopped car poking 0.4 m into the outer lane
+    # leaves less than lat_margin beside the outer lane's centre, but room on its kerb side,
+    # which a careful driver takes before the oncoming lane.
+    lane_offsets: tuple[float, ...] = (0.0, -3.5, 3.5, -4.1)
     ego_length: float = 4.5          # m (worlds.vehicle.VehicleParams)
     ego_width: float = 1.85          # m
     rear_overhang: float = 0.85      # m, rear axle to rear bumper
@@ -53,6 +57,7 @@ class ExpertConfig:
     dt: float = 0.1                  # s, profile integration step
     max_accel: float = 1.5           # m/s^2, back to cruise
     cruise_gain: float = 0.6         # 1/s, speed tracking
+    cruise_jerk: float = 2.0         # m/s^3, speed tracking acceleration change (nuPlan comfort: 4.13)
     decels: tuple[float, ...] = (0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0)  # m/s^2
     comfort_change_s: float = 3.2    # s, a lane change at cruise
     evasive_change_s: float = 2.1    # s, an evasive swerve (about 5 m/s^2 peak lateral at 3.5 m)
@@ -108,6 +113,9 @@ class ExpertPlanner:
         # The last plan's lateral profile: (anchor world xy (2,), l0, dl0, target l, length).
         self._prev_lateral: tuple | None = None
         self.last_choice: dict | None = None   # for logging and tests
+        # The last plan's time and its acceleration profile (on the cfg.dt grid): where a
+        # new plan's speed tracking starts from.
+        self._prev_accel: tuple[float, np.ndarray] | None = None
         # Each actor's recent world states (t, x, y, yaw, speed), oldest first: the past its
         # manoeuvre is read from (privileged like its box: what it did so far, no script).
         self._history: dict[int, list[tuple[float, float, float, float, float]]] = {}
@@ -321,18 +329,33 @@ class ExpertPlanner:
         return mid, v
 
     def _profiles(self, v0: float, cruise: float, limit: tuple[np.ndarray, np.ndarray] | None = None,
-                  s0: float = 0.0) -> np.ndarray:
-        """Candidate s(t) (O, T+1) from s = 0: option 0 tracks the cruise speed (under the
-        route's speed limit), then constant decelerations."""
+                  s0: float = 0.0, a0: float = 0.0) -> np.ndarray:
+        """Candidate s(t) (O, T+1) from s = 0: option 0 tracks the cruise speed under the
+        route's speed limit, then constant decelerations. Option 0 starts from the
+        acceleration a0 the car has now and changes it at most at cruise_jerk (a tracker
+        that snaps from braking to max_accel jerks the passengers), and slows for a bend
+        ahead with the deceleration that meets its limit there (a tracker of the limit at
+        the car's own station lags it and enters the bend too fast)."""
         c = self.cfg
         n = int(round(c.horizon_s / c.dt))
         out = np.zeros((1 + len(c.decels), n + 1))
         v = np.full(1 + len(c.decels), v0)
         s = np.zeros_like(v)
         dec = np.array((0.0, *c.decels))
+        a_prev = float(np.clip(a0, -c.decels[4], c.max_accel))
         for k in range(n):
-            target = cruise if limit is None else np.minimum(cruise, np.interp(s0 + s, *limit))
-            a = np.where(dec == 0.0, np.clip(c.cruise_gain * (target - v), -c.decels[4], c.max_accel), -dec)
+            target = cruise if limit is None else min(cruise, float(np.interp(s0 + s[0], *limit)))
+            a_cruise = c.cruise_gain * (target - v[0])
+            if limit is not None:
+                d = limit[0] - (s0 + s[0])
+                ahead = d > 1.0
+                if ahead.any():
+                    need = (np.minimum(limit[1][ahead], cruise) ** 2 - v[0] ** 2) / (2 * d[ahead])
+                    a_cruise = min(a_cruise, float(need.min()))
+            a_cruise = float(np.clip(a_cruise, -c.decels[4], c.max_accel))
+            a_cruise = float(np.clip(a_cruise, a_prev - c.cruise_jerk * c.dt, a_prev + c.cruise_jerk * c.dt))
+            a_prev = a_cruise
+            a = np.where(dec == 0.0, a_cruise, -dec)
             v_new = np.maximum(v + a * c.dt, 0.0)
             s = s + 0.5 * (v + v_new) * c.dt
             v = v_new
@@ -387,7 +410,8 @@ class ExpertPlanner:
         self._remember(observation)
         tracks = self._actor_tracks(observation, frame)
         bounds = self._boundaries(observation)
-        s_prof = self._profiles(v0, cruise, self._speed_limit(frame, s0, cruise), s0)   # (O, T+1)
+        a0 = self._planned_accel(float(observation.timestamp))
+        s_prof = self._profiles(v0, cruise, self._speed_limit(frame, s0, cruise), s0, a0)   # (O, T+1)
         v_ref = max(v0, cruise, 3.0)
 
         candidates = []
@@ -441,12 +465,22 @@ class ExpertPlanner:
         cost, lt, length, opt, lpath = min(candidates, key=lambda x: x[0])
         self._prev_lateral = (pos.copy(), l0, dl0, lt, max(length, 1.0))
         self._target_l = lt
+        acc = np.gradient(np.gradient(s_prof[opt], c.dt), c.dt)
+        self._prev_accel = (float(observation.timestamp), acc)
         self.last_choice = {"target_l": lt, "length": length, "option": opt, "cost": cost}
 
         times = np.arange(s_prof.shape[1]) * c.dt
         s_wp = s0 + np.interp(PLAN_TIMES, times, s_prof[opt])                # (T_PLAN,)
         world = frame.position(s_wp, lpath(s_wp))
         return Plan(trajectory=world_to_ego(observation.ego2world, world))
+
+    def _planned_accel(self, t: float) -> float:
+        """The acceleration (m/s^2) the previous plan intended at time t (0 without one, or
+        for a time before it)."""
+        if self._prev_accel is None or t < self._prev_accel[0] - 1e-9:
+            return 0.0
+        t_prev, acc = self._prev_accel
+        return float(np.interp(t - t_prev, np.arange(len(acc)) * self.cfg.dt, acc))
 
     def _previous_slope(self, frame: RouteFrame, s0: float) -> float:
         """dl/ds of the previous plan at s0. The new lateral profile starts with the slope
