@@ -119,7 +119,12 @@ def test_expert_keeps_cruising_on_control_runs(ncap_expert):
         assert row["status"] == "ok", row["error"]
         assert not row["collided"] and not row["offroad"], job.scenario_id
         cruise = row["distance_m"] / row["ref_distance_m"]       # against no_action's distance
-        assert cruise == pytest.approx(1.0, abs=0.1), (job.scenario_id, cruise)
+        if "junction" in job.scenario_id:
+            # it slows for the 12-15 m radius turn (its lateral-acceleration limit); no_action
+            # drives through at its initial speed
+            assert 0.8 <= cruise <= 1.05, (job.scenario_id, cruise)
+        else:
+            assert cruise == pytest.approx(1.0, abs=0.1), (job.scenario_id, cruise)
         assert row["nns"] is None
         assert row["max_lateral_offset_m"] < 0.8, job.scenario_id       # stayed in its lane
 

@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from bridgead import cli
+from campaigns.cli import main as cli
 from controllers import build_tracker
 from controllers.bicycle_plant import BicyclePlant
 from controllers.config import VehicleParams, load_config
