@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from head_on import head_on_scenario
 
 from bridgead.interface import Plan
 from campaigns.jobs import plan_jobs
@@ -22,12 +23,7 @@ duration_s: 6
 planner: {name: no_action}
 controller: {name: mpc}
 scenarios:
-  - id: head-on
-    type: frontal
-    world: straight
-    ego: {speed_mps: 10}
-    actors:
-      - {kind: car, target: true, waypoints: [[0, 70, 0], [10, -10, 0]]}   # 8 m/s towards the ego
+""" + head_on_scenario() + """\
   - id: miss
     type: frontal
     world: straight

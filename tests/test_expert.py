@@ -42,23 +42,28 @@ scenarios:
 """
 
 
+def ego_on_route(route, s_ego: float) -> np.ndarray:
+    """ego2world (4, 4) of the ego on the reference line at s_ego, facing along it."""
+    yaw = route.heading_at(s_ego)
+    e2w = np.eye(4)
+    e2w[:2, :2] = [[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]]
+    e2w[:2, 3] = np.asarray(route.position(s_ego, 0.0))
+    return e2w
+
+
 def _oncoming_observation(route, s_ego: float, s_actor: float, l_actor: float, speed: float,
                           ego_speed: float = 12.0) -> Observation:
     """The ego on the reference line at s_ego; a bus at (s_actor, l_actor) driving against
     the route at `speed`, with a constant-velocity predicted_xy (what the runner fills)."""
-    ego_xy = np.asarray(route.position(s_ego, 0.0))
-    yaw = route.heading_at(s_ego)
-    e2w = np.eye(4)
-    e2w[:2, :2] = [[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]]
-    e2w[:2, 3] = ego_xy
-    rot = e2w[:2, :2]
+    e2w = ego_on_route(route, s_ego)
+    ego_xy, rot = e2w[:2, 3], e2w[:2, :2]
     xy = np.asarray(route.position(s_actor, l_actor))
     yaw_a = route.heading_at(s_actor) + np.pi
     vel = speed * np.array([np.cos(yaw_a), np.sin(yaw_a)])               # world
     steps = PLAN_DT * np.arange(1, T_MOT + 1)
     pred = ((xy[None] + vel[None] * steps[:, None]) - ego_xy) @ rot      # ego frame (T_MOT, 2)
     centre = (xy - ego_xy) @ rot
-    box = [centre[0], centre[1], BUS[2] / 2, *BUS, yaw_a - yaw]
+    box = [centre[0], centre[1], BUS[2] / 2, *BUS, yaw_a - route.heading_at(s_ego)]
     gt = GroundTruth(boxes=np.array([box]), classes=["bus"], velocities=(vel @ rot)[None],
                      ids=np.array([1]), is_target=np.array([False]), predicted_xy=pred[None])
     ego = EgoState(speed=ego_speed, velocity=np.array([ego_speed, 0.0]), acceleration=np.zeros(2),
@@ -128,12 +133,9 @@ def _turning_car_observation(t: float, yaw_rate: float, accel: float, v0: float 
     (s, l) = (50, 3.5) at t = 0 heading against the route at v0, turning at yaw_rate (rad/s,
     > 0: its left, towards the ego's outer lane) and changing speed at accel, seen at t."""
     route = make_straight().routes["straight"]
-    ego_xy = np.asarray(route.position(ego_s, 0.0))
+    e2w = ego_on_route(route, ego_s)
     yaw = route.heading_at(ego_s)
-    e2w = np.eye(4)
-    e2w[:2, :2] = [[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]]
-    e2w[:2, 3] = ego_xy
-    rot = e2w[:2, :2]
+    ego_xy, rot = e2w[:2, 3], e2w[:2, :2]
     # Closed-form motion, integrated finely: heading psi(t), speed v(t).
     tt = np.linspace(0.0, t, 200) if t > 0 else np.zeros(1)
     psi = yaw + np.pi + yaw_rate * tt
@@ -226,14 +228,23 @@ def test_following_a_bend_is_no_turn():
     assert len(tracks["s"]) == 1 and np.abs(tracks["l"][0] - 3.5).max() < 0.1
 
 
-def test_closed_loop_an_oncoming_car_turning_left_across_is_avoided():
+def expert_rows_without_collision(scenario_ids: tuple[str, ...], runs: int = 1):
+    """(job, row) of the expert's closed-loop runs of these ncap.yaml scenarios, each checked
+    to be ok, without collision and on the road."""
     campaign = parse_campaign(NCAP.read_text(), str(NCAP))
-    scenario = next(s for s in campaign.scenarios if s.id == "side-left-turn-across")
-    campaign = campaign.with_overrides(planner="expert", runs=3).model_copy(update={"scenarios": [scenario]})
+    scenarios = [s for s in campaign.scenarios if s.id in scenario_ids]
+    assert len(scenarios) == len(scenario_ids), scenario_ids
+    campaign = campaign.with_overrides(planner="expert", runs=runs)
+    campaign = campaign.model_copy(update={"scenarios": scenarios})
     for job in plan_jobs(campaign):
         row = execute_run(campaign, job, RunOptions(keep_trajectory=False))
         assert row["status"] == "ok", row["error"]
         assert not row["collided"] and not row["offroad"], job
+        yield job, row
+
+
+def test_closed_loop_an_oncoming_car_turning_left_across_is_avoided():
+    assert len(list(expert_rows_without_collision(("side-left-turn-across",), runs=3))) == 3
 
 
 # ---------------------------------------------------------------- speed through turns
@@ -272,13 +283,7 @@ def test_the_cruise_option_changes_its_acceleration_gradually():
 
 
 def test_closed_loop_junction_turns_stay_comfortable():
-    campaign = parse_campaign(NCAP.read_text(), str(NCAP))
-    scenarios = [s for s in campaign.scenarios if s.id in ("control-junction-left", "control-junction-right")]
-    campaign = campaign.with_overrides(planner="expert", runs=1).model_copy(update={"scenarios": scenarios})
-    for job in plan_jobs(campaign):
-        row = execute_run(campaign, job, RunOptions(keep_trajectory=False))
-        assert row["status"] == "ok", row["error"]
-        assert not row["collided"] and not row["offroad"], job
+    for job, row in expert_rows_without_collision(("control-junction-left", "control-junction-right")):
         assert row["comfort_max_abs_lat_accel_mps2"] < 4.0, (job, row["comfort_max_abs_lat_accel_mps2"])
         assert row["ds_comfort"] == 1.0, job
 
@@ -291,10 +296,7 @@ def test_closed_loop_junction_turns_stay_comfortable():
 
 def _stopped_car_observation(l_car: float, yaw_deg: float, s_car: float = 40.0) -> Observation:
     route = make_straight().routes["straight"]
-    e2w = np.eye(4)
-    e2w[:2, 3] = np.asarray(route.position(0.0, 0.0))
-    yaw = route.heading_at(0.0)
-    e2w[:2, :2] = [[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]]
+    e2w = ego_on_route(route, 0.0)
     centre = (np.asarray(route.position(s_car, l_car)) - e2w[:2, 3]) @ e2w[:2, :2]
     box = [centre[0], centre[1], 0.75, 4.5, 1.9, 1.5, np.radians(yaw_deg)]
     pred = np.repeat(centre[None], T_MOT, axis=0)
@@ -315,11 +317,5 @@ def test_a_stopped_car_is_passed_on_the_outer_lane_when_it_is_free(l_car, yaw_de
 
 
 def test_closed_loop_the_yawed_stopped_car_is_passed_without_the_oncoming_lane():
-    campaign = parse_campaign(NCAP.read_text(), str(NCAP))
-    scenarios = [s for s in campaign.scenarios if s.id in ("stationary-car-yawed", "stationary-car-junction")]
-    campaign = campaign.with_overrides(planner="expert", runs=1).model_copy(update={"scenarios": scenarios})
-    for job in plan_jobs(campaign):
-        row = execute_run(campaign, job, RunOptions(keep_trajectory=False))
-        assert row["status"] == "ok", row["error"]
-        assert not row["collided"] and not row["offroad"], job
+    for job, row in expert_rows_without_collision(("stationary-car-yawed", "stationary-car-junction")):
         assert row["oncoming_time_s"] == 0.0, (job, row["oncoming_time_s"])

@@ -8,6 +8,7 @@ import time
 from pathlib import Path
 
 import pytest
+from head_on import head_on_scenario
 
 from campaigns.jobs import plan_jobs
 from campaigns.references import (
@@ -31,13 +32,7 @@ planner: {name: constant_velocity}
 controller: {name: mpc}
 render: {width: 64, height: 32}
 scenarios:
-  - id: head-on
-    type: frontal
-    world: straight
-    ego: {speed_mps: 10}
-    actors:
-      - {kind: car, target: true, waypoints: [[0, 70, 0], [10, -10, 0]], jitter: {s_m: 3.0}}
-"""
+""" + head_on_scenario(jitter_s_m=3.0)
 
 
 @pytest.fixture(scope="module")

@@ -47,30 +47,32 @@ def recorded() -> tuple[dict[str, np.ndarray], list[list[Observation]]]:
     return recorded_runs()
 
 
-def _drive(planner, runs: list[list[Observation]]) -> list[list]:
-    plans = []
-    for frames in runs:
+def driven_frames(planner, runs: list[list[Observation]]):
+    """(label, key prefix of the recorded outputs, plan) of every recorded frame, the planner
+    reset at each run's start."""
+    for s, frames in enumerate(runs):
         planner.reset()
-        plans.append([planner.plan(obs) for obs in frames])
-    return plans
+        for f, obs in enumerate(frames):
+            plan, p = planner.plan(obs), f"s{s}_f{f}_out_"
+            yield f"scene {s} frame {f}", p, plan
+
+
+def assert_recorded_modes(plan, data: dict[str, np.ndarray], p: str) -> None:
+    np.testing.assert_array_equal(plan.aux.plan_modes, data[p + "plan_modes"].astype(np.float64))
+    assert plan.aux.chosen_mode == int(data[p + "plan_mode_index"])
 
 
 def test_shipped_checkpoint_plans_are_unchanged(recorded) -> None:
     from bridgead.adapter import BridgeADPlanner
 
     data, runs = recorded
-    plans = _drive(BridgeADPlanner(), runs)
     swerved = 0
-    for s, run in enumerate(plans):
-        for f, plan in enumerate(run):
-            p = f"s{s}_f{f}_out_"
-            np.testing.assert_array_equal(plan.trajectory, data[p + "plan"].astype(np.float64),
-                                          err_msg=f"scene {s} frame {f}: plan")
-            np.testing.assert_array_equal(plan.aux.plan_modes, data[p + "plan_modes"].astype(np.float64))
-            assert plan.aux.chosen_mode == int(data[p + "plan_mode_index"])
-            keep = data[p + "box_scores"] >= 0.3
-            np.testing.assert_array_equal(plan.aux.boxes, data[p + "boxes"][keep, :7].astype(np.float64))
-            swerved += float(data[p + "plan_lateral_offset"]) != 0.0
+    for label, p, plan in driven_frames(BridgeADPlanner(), runs):
+        np.testing.assert_array_equal(plan.trajectory, data[p + "plan"].astype(np.float64), err_msg=label)
+        assert_recorded_modes(plan, data, p)
+        keep = data[p + "box_scores"] >= 0.3
+        np.testing.assert_array_equal(plan.aux.boxes, data[p + "boxes"][keep, :7].astype(np.float64))
+        swerved += float(data[p + "plan_lateral_offset"]) != 0.0
     assert swerved >= 1, "the recording should exercise the swerve head"
 
 
@@ -79,14 +81,10 @@ def test_without_heads_the_plan_is_the_recorded_chosen_mode(recorded) -> None:
     from bridgead.adapter import BridgeADPlanner
 
     data, runs = recorded
-    plans = _drive(BridgeADPlanner(heads="none"), runs)
-    for s, run in enumerate(plans):
-        for f, plan in enumerate(run):
-            p = f"s{s}_f{f}_out_"
-            np.testing.assert_array_equal(plan.trajectory, data[p + "plan_path"].astype(np.float64),
-                                          err_msg=f"scene {s} frame {f}: plan without heads")
-            np.testing.assert_array_equal(plan.aux.plan_modes, data[p + "plan_modes"].astype(np.float64))
-            assert plan.aux.chosen_mode == int(data[p + "plan_mode_index"])
+    for label, p, plan in driven_frames(BridgeADPlanner(heads="none"), runs):
+        np.testing.assert_array_equal(plan.trajectory, data[p + "plan_path"].astype(np.float64),
+                                      err_msg=f"{label}: plan without heads")
+        assert_recorded_modes(plan, data, p)
 
 
 def test_speed_and_gate_heads_alone_time_the_chosen_mode(recorded) -> None:
@@ -96,10 +94,9 @@ def test_speed_and_gate_heads_alone_time_the_chosen_mode(recorded) -> None:
     data, runs = recorded
     planner = BridgeADPlanner(heads=["speed", "gate"])
     assert planner.model.heads.swerve is None and planner.model.heads.gate is not None
-    plans = _drive(planner, runs[:1])
-    for f, plan in enumerate(plans[0]):
+    for _, p, plan in driven_frames(planner, runs[:1]):
         assert np.isfinite(plan.trajectory).all()
-        mode = data[f"s0_f{f}_out_plan_path"]
+        mode = data[p + "plan_path"]
         # every waypoint on the mode's polyline from the ego or its straight extension: its lateral
         # distance to the nearest segment is ~0
         line = np.vstack([[0.0, 0.0], mode, mode[-1] + 60.0 * (mode[-1] - mode[-2]) /
