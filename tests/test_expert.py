@@ -117,7 +117,9 @@ def test_closed_loop_curve_with_an_oncoming_bus_no_swerve_no_collision():
         assert row["status"] == "ok", row["error"]
         assert not row["collided"] and not row["offroad"], job
         assert row["max_lateral_offset_m"] < 0.5, (job, row["max_lateral_offset_m"])   # kept its lane
-        assert row["progress"] == pytest.approx(1.0, abs=0.1), (job, row["progress"])  # did not brake
+        # did not brake: it drove as far as no_action (its own progress is 1 by definition)
+        cruise = row["distance_m"] / row["ref_distance_m"]
+        assert cruise == pytest.approx(1.0, abs=0.1), (job, cruise)
 
 
 # ---------------------------------------------------------------- turning and slowing actors
