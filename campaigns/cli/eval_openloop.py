@@ -8,7 +8,6 @@ Definitions: docs/training.md.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 from pathlib import Path
@@ -60,9 +59,6 @@ def main(args: argparse.Namespace) -> int:
         print(f"bridgead eval-openloop: {exc}", file=sys.stderr)
         return 2
     result = _clean(result)
-    if args.json:
-        print(json.dumps(result))
-    else:
-        for key, value in result.items():
-            print(f"{key}: {value}")
+    from campaigns.cli.main import print_result
+    print_result(result, args.json)
     return 0

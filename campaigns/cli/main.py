@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import json
 import sys
 
 # name -> (module under campaigns.cli, one-line help). Order is the help order.
@@ -27,6 +28,15 @@ COMMANDS: dict[str, tuple[str, str]] = {
 }
 
 EXIT_USAGE = 2
+
+
+def print_result(result: dict, as_json: bool) -> None:
+    """A command's figures on stdout: one JSON object with --json, else one `key: value` line each."""
+    if as_json:
+        print(json.dumps(result))
+    else:
+        for key, value in result.items():
+            print(f"{key}: {value}")
 
 
 def _top_level_help() -> str:

@@ -9,7 +9,6 @@ printed. --json prints exactly one JSON object on stdout; progress goes to stder
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import sys
@@ -74,9 +73,6 @@ def main(args: argparse.Namespace) -> int:
     print("", file=sys.stderr)
     result = {"controller": args.controller, "maneuver": args.maneuver, "reference": args.reference,
               "speed_mps": args.speed, "feed": args.feed, "plant": args.plant, **metrics}
-    if args.json:
-        print(json.dumps(result))
-    else:
-        for key, value in result.items():
-            print(f"{key}: {value}")
+    from campaigns.cli.main import print_result
+    print_result(result, args.json)
     return 0
