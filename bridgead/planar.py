@@ -42,14 +42,34 @@ def corners_overlap(a: np.ndarray, b: np.ndarray) -> bool:
     """Whether two convex quadrilaterals (4, 2) overlap, by the separating axis theorem:
     two convex polygons are disjoint iff some edge normal separates their projections
     (exact for rectangles, where a corner-in-box test misses crossed overlaps)."""
-    for poly in (a, b):
-        edges = np.roll(poly, -1, axis=0) - poly
-        normals = np.stack([-edges[:, 1], edges[:, 0]], axis=1)
-        for n in normals:
-            pa, pb = a @ n, b @ n
-            if pa.max() < pb.min() or pb.max() < pa.min():
-                return False
-    return True
+    return bool(corners_overlap_many(a, b))
+
+
+# Each corner's successor (np.roll(poly, -1, axis=0) as an index), for one quadrilateral
+# and for two stacked ones; _PERP turns an edge (x, y) into its normal (-y, x) exactly.
+_NEXT_CORNER = np.array([1, 2, 3, 0])
+_NEXT_CORNER_2 = np.array([1, 2, 3, 0, 5, 6, 7, 4])
+_PERP = np.array([-1.0, 1.0])
+
+
+def corners_overlap_many(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """corners_overlap for many pairs at once: quadrilaterals a (..., 4, 2) and b (..., 4, 2)
+    (broadcast); (...) bool, each the same answer as corners_overlap of that pair.
+
+    The projections are one matrix-vector product per (polygon, normal), `poly @ normal`:
+    numpy's stacked matmul makes the same BLAS call per item as the one-at-a-time form, so
+    the values are bitwise those (an einsum or an element-wise sum rounds differently, and
+    a run's recorded time to collision depends on them)."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    if a.shape != b.shape:
+        a, b = np.broadcast_arrays(a, b)
+    both = np.concatenate([a, b], axis=-2)                                    # (..., 8, 2)
+    normals = (both[..., _NEXT_CORNER_2, :] - both)[..., ::-1] * _PERP        # (..., 8, 2)
+    polys = both.reshape(*both.shape[:-2], 2, 1, 4, 2)                        # C-contiguous items
+    proj = np.matmul(polys, normals[..., None, :, :, None])[..., 0]           # (..., 2, 8, 4)
+    hi, lo = proj.max(axis=-1), proj.min(axis=-1)                             # (..., 2, 8)
+    separated = (hi[..., 0, :] < lo[..., 1, :]) | (hi[..., 1, :] < lo[..., 0, :])
+    return ~separated.any(axis=-1)
 
 
 def boxes_overlap(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -70,21 +90,30 @@ def boxes_overlap(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return ~separated
 
 
-def _point_segment(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Distances (P,) from points (P, 2) to the segment a-b."""
-    ab = b - a
-    t = np.clip((p - a) @ ab / max(float(ab @ ab), 1e-12), 0.0, 1.0)
-    return np.linalg.norm(p - (a + t[:, None] * ab), axis=1)
+def _corner_edge_distances(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """(..., 4, 4): distances from the corners of quadrilaterals p (..., 4, 2) (last axis)
+    to the edges k -> k + 1 of q (..., 4, 2) (axis -2), by clamped projection on each edge.
+    The products are matmul items as in corners_overlap_many: bitwise the values of the
+    one-segment-at-a-time form (`(p - a) @ ab`, `ab @ ab`) the recorded gaps came from."""
+    a = q[..., None, :]                                                       # (..., 4, 1, 2) edge starts
+    ab = (q[..., _NEXT_CORNER, :] - q)[..., None, :]                          # (..., 4, 1, 2) edge vectors
+    ab_col = np.swapaxes(ab, -1, -2)                                          # (..., 4, 2, 1)
+    dd = np.matmul(ab, ab_col)[..., 0]                                        # (..., 4, 1) ab @ ab
+    proj = np.matmul(p[..., None, :, :] - a, ab_col)[..., 0]                  # (..., 4, 4) (p - a) @ ab
+    t = np.clip(proj / np.maximum(dd, 1e-12), 0.0, 1.0)
+    return np.linalg.norm(p[..., None, :, :] - (a + t[..., None] * ab), axis=-1)
 
 
 def corners_distance(a: np.ndarray, b: np.ndarray) -> float:
     """Gap, m, between two convex quadrilaterals (4, 2); 0 when they touch or overlap."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     if corners_overlap(a, b):
         return 0.0
+    # a's corners to b's edges, then b's corners to a's edges
+    per_edge = _corner_edge_distances(np.stack([a, b]), np.stack([b, a])).min(axis=-1)   # (2, 4)
     d = np.inf
-    for p, q in ((a, b), (b, a)):
-        for i in range(4):
-            d = min(d, float(_point_segment(p, q[i], q[(i + 1) % 4]).min()))
+    for gap in per_edge.ravel().tolist():
+        d = min(d, gap)
     return d
 
 

@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 
 from bridgead.interface import Planner
-from bridgead.planar import corners_distance, corners_overlap, rectangle
+from bridgead.planar import corners_distance, corners_overlap_many, rectangle
 from campaigns.hooks import RunHooks
 from campaigns.jobs import RunJob, draw_rng
 from campaigns.loop import Extension, LoopEnd, LoopHooks, run_loop
@@ -160,6 +160,15 @@ class _RunMetrics(LoopHooks):
         self.centre_line_l = world.layout.lanes.centre_line_l
         self.score_samples: list[tuple[float, float, float]] = []   # 10 Hz (t, vx, yaw rate)
         self.next_score_t = 0.0
+        self._actors: tuple[float, list] | None = None    # (world time, world.actor_states() then)
+
+    def actor_states(self) -> list:
+        """world.actor_states() now, read once per world time: a control step's gap and
+        time-to-collision checks and the trajectory sample at the same physics step share it."""
+        t = float(self.world.time)
+        if self._actors is None or self._actors[0] != t:
+            self._actors = (t, self.world.actor_states())
+        return self._actors[1]
 
     def on_plan(self, t, observation, plan) -> None:
         if self.hooks is not None:
@@ -182,16 +191,18 @@ class _RunMetrics(LoopHooks):
         if l_centre > self.centre_line_l:
             res.oncoming_steps += 1
         if self.target_id is not None:
-            res.min_target_distance = _target_gap(self.world, self.target_id, res.min_target_distance)
+            res.min_target_distance = _target_gap(footprint, self.actor_states(), self.target_id,
+                                                  res.min_target_distance)
         if t >= self.next_score_t - 1e-9:
             self.next_score_t = t + SCORE_DT
             self.score_samples.append((t, state.vx, state.yaw_rate))
-            ttc = _time_to_collision(footprint, state, self.world.actor_states())
+            ttc = _time_to_collision(footprint, state, self.actor_states())
             if ttc is not None and (res.min_ttc_s is None or ttc < res.min_ttc_s):
                 res.min_ttc_s = ttc
 
     def on_step(self, step, state) -> None:
-        _sample_trajectory(self.world, state, self.target_id, self.res)
+        _sample_trajectory(self.world, state, self.target_id, self.res,
+                           self.actor_states() if self.target_id is not None else None)
 
 
 def _build_safety(spec: dict[str, Any]):
@@ -290,9 +301,11 @@ def finish_simulation(sim: Simulation, end: LoopEnd) -> SimResult:
     times.append(res.sim_time)
     stations.append(float(s_route))
     vels.append(state.velocity_world)
-    _sample_trajectory(world, state, target_id, res)
+    actors = world.actor_states() if target_id is not None else None
+    _sample_trajectory(world, state, target_id, res, actors)
     if target_id is not None:
-        res.min_target_distance = _target_gap(world, target_id, res.min_target_distance)
+        res.min_target_distance = _target_gap(np.asarray(world.ego_footprint(), dtype=float), actors,
+                                              target_id, res.min_target_distance)
     res.times, res.s_route = np.array(times), np.array(stations)
     # Jerk from the control-rate samples only: the final sample carries the contact impulse.
     res.max_abs_jerk = _max_jerk(np.array(times[:-1]), np.array(vels[:-1]))
@@ -326,22 +339,28 @@ def simulate(campaign: Campaign, scenario: ScenarioSpec, draw: Draw, planner, de
         world.close()
 
 
-def _target_gap(world, target_id: int, best: float | None) -> float | None:
-    """The smaller of `best` and the gap, m, between the ego's and the target's footprints."""
-    for a in world.actor_states():
+def _target_gap(footprint: np.ndarray, actors, target_id: int, best: float | None) -> float | None:
+    """The smaller of `best` and the gap, m, between the ego's footprint (4, 2) and the
+    target's (among `actors`, the world's actor_states() now)."""
+    for a in actors:
         if a.actor_id == target_id:
-            gap = corners_distance(np.asarray(world.ego_footprint(), dtype=float),
-                                   rectangle(a.x, a.y, a.length, a.width, a.yaw))
+            gap = corners_distance(footprint, rectangle(a.x, a.y, a.length, a.width, a.yaw))
             return gap if best is None else min(best, gap)
     return best
 
 
-def _sample_trajectory(world, state, target_id, res: SimResult) -> None:
+def _sample_trajectory(world, state, target_id, res: SimResult, actors=None) -> None:
+    """Append the ego's (and the target's, from `actors`: world.actor_states() now) pose."""
     res.ego_xy.append((float(world.time), state.x, state.y, state.yaw))
     if target_id is not None:
-        for a in world.actor_states():
+        for a in actors:
             if a.actor_id == target_id:
                 res.target_xy.append((float(world.time), a.x, a.y, a.yaw, a.length, a.width))
+
+
+# The projection times of the time-to-collision check, s (as (T, 1, 1) for moving corners).
+_TTC_TIMES = np.arange(0.0, TTC_THRESHOLD_S, TTC_STEP_S)
+_TTC_STEPS = _TTC_TIMES[:, None, None]
 
 
 def _time_to_collision(footprint: np.ndarray, state, actors) -> float | None:
@@ -349,27 +368,28 @@ def _time_to_collision(footprint: np.ndarray, state, actors) -> float | None:
     actor's footprints, each moved on at its present velocity, overlap (None: none does).
     As nuPlan's time_to_collision_within_bound: no check while the ego stands still, and
     actors behind the ego (centre behind its rear bumper) are ignored: they are the ones
-    that would run into it."""
+    that would run into it. All projection times of an actor are checked in one
+    corners_overlap_many call (bitwise the one-time-at-a-time answers); an actor is checked
+    only at times before the least hit so far."""
     if state.speed < EGO_STOPPED_MPS:
         return None
     v_ego = state.velocity_world
     heading = np.array([math.cos(state.yaw), math.sin(state.yaw)])
     rear = float(np.min((footprint - footprint.mean(axis=0)) @ heading))   # rear bumper, m
     centre = footprint.mean(axis=0)
-    times = np.arange(0.0, TTC_THRESHOLD_S, TTC_STEP_S)
-    best = None
+    ego_moved = footprint + v_ego * _TTC_STEPS                              # (T, 4, 2)
+    best = len(_TTC_TIMES)                                                   # index of the least hit
     for a in actors:
-        box = rectangle(a.x, a.y, a.length, a.width, a.yaw)
+        if best == 0:
+            break
         if float((np.array([a.x, a.y]) - centre) @ heading) < rear:
             continue
+        box = rectangle(a.x, a.y, a.length, a.width, a.yaw)
         v_a = np.array([a.vx, a.vy])
-        for t in times:
-            if best is not None and t >= best:
-                break
-            if corners_overlap(footprint + v_ego * t, box + v_a * t):
-                best = float(t)
-                break
-    return best
+        hits = corners_overlap_many(ego_moved[:best], box + v_a * _TTC_STEPS[:best])
+        if hits.any():
+            best = int(np.argmax(hits))
+    return float(_TTC_TIMES[best]) if best < len(_TTC_TIMES) else None
 
 
 def comfort_extremes(samples: np.ndarray) -> dict[str, float]:
