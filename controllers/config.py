@@ -9,6 +9,8 @@ carry its own `vehicle` section.
 
 from __future__ import annotations
 
+import copy
+import functools
 from pathlib import Path
 from typing import Any, Literal
 
@@ -65,11 +67,24 @@ class VehicleParams(_Strict):
         return self.wheelbase_m - self.cg_to_front_m
 
 
+@functools.lru_cache(maxsize=32)
+def _parse_yaml(text: str) -> Any:
+    return yaml.safe_load(text)
+
+
+def _load_yaml(text: str) -> Any:
+    """yaml.safe_load(text), parsed once per distinct text in the process: every tracker a
+    campaign builds loads its config and vehicle.yaml, and parsing them costs far more than
+    validating. Keyed by the content (a file edited in between is parsed afresh); each call
+    gets its own copy, so a caller that changes the data cannot change what later ones see."""
+    return copy.deepcopy(_parse_yaml(text))
+
+
 def default_vehicle() -> VehicleParams:
     path = CONFIG_DIR / "vehicle.yaml"
     if not path.exists():
         return VehicleParams()
-    return VehicleParams(**(yaml.safe_load(path.read_text()) or {}))
+    return VehicleParams(**(_load_yaml(path.read_text()) or {}))
 
 
 class SpeedPIDConfig(_Strict):
@@ -198,7 +213,7 @@ def load_config(name: str, path: str | Path | None = None) -> Any:
     if not path.exists():
         raise ConfigError(f"controller config {path} does not exist")
     try:
-        data = yaml.safe_load(path.read_text()) or {}
+        data = _load_yaml(path.read_text()) or {}
     except yaml.YAMLError as exc:
         raise ConfigError(f"controller config {path} is not valid YAML: {exc}") from None
     return parse_config(name, data, str(path))

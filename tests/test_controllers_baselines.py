@@ -140,3 +140,20 @@ def test_the_same_plan_handed_again_is_not_rebuilt_but_a_new_one_is():
     assert tracker._path is first
     tracker.step(dataclasses.replace(state, t=0.1), Reference(t=t + 0.5, xy=xy))
     assert tracker._path is not first
+
+
+def test_config_files_are_read_by_content_each_time(tmp_path):
+    """load_config parses a text once per process (controllers.config._load_yaml), but reads
+    the file on every call: an edited file gives the edited config, and a caller changing its
+    copy of the parsed data changes nothing for the next one."""
+    path = _write(tmp_path, "horizon_steps: 12\n")
+    first = load_config("mpc", path)
+    assert first.horizon_steps == 12 and load_config("mpc", path) == first
+    path.write_text("horizon_steps: 14\n")
+    assert load_config("mpc", path).horizon_steps == 14
+    path.write_text("horizon_steps: 12\n")
+    assert load_config("mpc", path).horizon_steps == 12
+    from controllers.config import _load_yaml
+    data = _load_yaml("weights:\n  lateral: 3.0\n")
+    data["weights"]["lateral"] = -1.0
+    assert _load_yaml("weights:\n  lateral: 3.0\n") == {"weights": {"lateral": 3.0}}
