@@ -117,9 +117,12 @@ class FastFunction:
             # flat positions in a C-ordered dense output
             self._scatter.append(np.asarray(rows, dtype=np.int64) * self._out_shapes[i][1]
                                  + np.asarray(cols, dtype=np.int64))
-        # column-major input buffers, filled in place on every call
+        # column-major input buffers, filled in place on every call (so their addresses,
+        # looked up once here, stay valid: reading .ctypes.data costs microseconds a call)
         self._in_bufs = [np.zeros((s[1], s[0])) for s in self._in_shapes]
         self._arg = (ctypes.c_void_p * max(1, f.sz_arg()))()
+        for i, buf in enumerate(self._in_bufs):
+            self._arg[i] = buf.ctypes.data
         self._res = (ctypes.c_void_p * max(1, f.sz_res()))()
         for i, buf in enumerate(self._out_bufs):
             self._res[i] = buf.ctypes.data
@@ -138,7 +141,6 @@ class FastFunction:
         for i, x in enumerate(inputs):
             # CasADi is column-major: the transpose of a C-ordered buffer has that layout
             self._in_bufs[i][...] = np.asarray(x, dtype=np.float64).reshape(self._in_shapes[i]).T
-            self._arg[i] = self._in_bufs[i].ctypes.data
         if self._fn(self._arg, self._res, self._iw_p, self._w_p, 0) != 0:
             raise RuntimeError(f"compiled {self.f.name()} failed")
         outs = []
