@@ -405,3 +405,89 @@ def test_a_standing_car_is_passed_with_just_the_margin_beside_it():
     assert offsets == pytest.approx([0.5 + 1.2 + half, 0.5 - 1.2 - half])
     behind = dict(tracks, s=np.full((2, k), -10.0))
     assert expert._passing_offsets(behind, 0.0, lane_offsets) == []
+
+
+# ---------------------------------------------------------------- a through road at a turn
+# vct-0015 (a validation draw, control/traffic, t_junction right, 3 lanes): a bus in the kerb
+# lane coming up from behind at 8.6 m/s went straight on while the ego turned right from the
+# inner lane. Laid along the route's turn, the bus was read as turning with the ego, beside
+# it, and the ego cut across its lane (impact at 8.9 m/s).
+
+def test_an_actor_going_straight_on_is_not_laid_along_the_routes_junction_turn():
+    from worlds.layouts import make_junction
+    route = make_junction().routes["right"]                    # turns right at s = 60 m
+    obs = _oncoming_observation(route, 20.0, 10.0, -3.5, -9.0)  # speed < 0: along the route
+    expert = ExpertPlanner()
+    frame = RouteFrame(obs.route)
+    tracks = expert._actor_tracks(obs, frame)
+    world = obs.ground_truth.predicted_xy[0] @ obs.ego2world[:2, :2].T + obs.ego2world[:2, 3]
+    s, l = frame.project(world)
+    assert np.allclose(tracks["s"][0, 1:], s, atol=1e-6) and np.allclose(tracks["l"][0, 1:], l, atol=1e-6)
+    assert tracks["l"][0, -1] > 5.0        # beyond the turn its straight line lies left of the turned route
+
+
+T_JUNCTION_BUS_FROM_BEHIND = """\
+name: t-junction-bus-from-behind
+seed: 1300000
+runs_per_scenario: 1
+duration_s: 9
+planner: {name: expert}
+controller: {name: mpc}
+scenarios:
+  - id: vct-0015-control-traffic-t_junction-right
+    type: control
+    world: {layout: t_junction, direction: right, lanes: 3, lane_width_m: 3.5, junction_angle_deg: 61.0}
+    ego: {speed_mps: 7.347, route: right}
+    actors:
+      - {kind: bus, waypoints: [[0.0, -27.504, -7.0], [32.0, 248.842, -7.0]]}
+      - {kind: truck, waypoints: [[0.0, 246.615, 3.5], [32.0, 41.792, 3.5]]}
+      - {kind: truck, waypoints: [[0.0, 225.516, 10.5], [24.119, -99.499, 10.5]]}
+      - {kind: car, waypoints: [[0.0, 261.608, 10.5], [26.797, -99.499, 10.5]]}
+"""
+
+
+def test_closed_loop_the_ego_turning_right_lets_the_bus_going_straight_on_pass(tmp_path):
+    path = tmp_path / "c.yaml"
+    path.write_text(T_JUNCTION_BUS_FROM_BEHIND)
+    campaign = parse_campaign(path.read_text(), str(path))
+    row = execute_run(campaign, plan_jobs(campaign)[0], RunOptions(keep_trajectory=False))
+    assert row["status"] == "ok", row["error"]
+    assert not row["collided"] and not row["offroad"]
+
+
+# ---------------------------------------------------------------- comfort and refuge
+def test_a_sudden_option_costs_its_step_from_the_planned_acceleration():
+    """A sudden braking option pays sudden_step_cost per m/s^2 its step exceeds
+    sudden_free_step; the jerk-limited ones cost their deceleration alone."""
+    expert = ExpertPlanner()
+    c = expert.cfg
+    dec, _, soft, cost = expert._options(10.0, a0=1.0)
+    sudden = (~soft) & (dec > 0)
+    step = 1.0 + dec[sudden]
+    excess = np.maximum(0.0, step - c.sudden_free_step)
+    expected = dec[sudden] + c.sudden_brake_cost + c.sudden_step_cost * excess
+    assert cost[sudden] == pytest.approx(expected)
+    first_soft_stop = 1 + len(c.decels) + len(c.hold_decels) * len(c.hold_speed_ratios)
+    stop_soft = soft & (np.arange(len(dec)) >= first_soft_stop)
+    assert cost[stop_soft] == pytest.approx(dec[stop_soft])
+    # the gentlest jerk-limited stop is cheaper than the gentlest sudden one from cruise
+    assert cost[stop_soft].min() < cost[sudden].min()
+
+
+def test_a_standstill_in_the_path_of_an_oncoming_car_is_no_refuge():
+    """An oncoming car in the ego's lane that would reach a stopped ego only after the
+    horizon still rules the stop out: stopping options conflict at the horizon's end."""
+    route = make_straight().routes["straight"]
+    obs = _oncoming_observation(route, 0.0, 110.0, 0.0, 6.0, ego_speed=11.0)
+    expert = ExpertPlanner()
+    frame = RouteFrame(obs.route)
+    tracks = expert._actor_tracks(obs, frame)
+    s_prof = expert._profiles(11.0, 11.0)
+    first, _ = expert._first_conflict(s_prof, lambda s: np.zeros_like(s), 0.0, tracks)
+    v_end = np.diff(s_prof[:, -2:], axis=1)[:, 0] / expert.cfg.dt
+    assert (first[v_end < 0.5] >= 0).all()
+    # the same car in its own lane (l = +3.5) leaves the stops free
+    obs = _oncoming_observation(route, 0.0, 110.0, 3.5, 6.0, ego_speed=11.0)
+    tracks = expert._actor_tracks(obs, RouteFrame(obs.route))
+    first, _ = expert._first_conflict(s_prof, lambda s: np.zeros_like(s), 0.0, tracks)
+    assert (first[v_end < 0.5] < 0).all()

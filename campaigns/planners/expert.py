@@ -55,6 +55,12 @@ class ExpertConfig:
     ego_width: float = 1.85          # m
     rear_overhang: float = 0.85      # m, rear axle to rear bumper
     lat_margin: float = 0.5          # m, kept beside actors
+    # A standing actor ahead within ttc_horizon_s is passed with tangent_margin beside the
+    # car's straight tangent (see _tangent_conflict; nuPlan's time-to-collision horizon, as
+    # campaigns.metrics.TTC_THRESHOLD_S).
+    ttc_horizon_s: float = 0.95      # s
+    tangent_margin: float = 0.2      # m
+    tangent_cost: float = 1.5        # m/s^2 of braking, for an option whose tangent meets one
     lon_margin: float = 1.0          # m, kept before/after actors when passing them
     follow_margin: float = 2.0       # m, kept behind an actor in the ego's path
     headway_s: float = 0.6           # s, extra following margin per m/s of closing speed
@@ -73,14 +79,23 @@ class ExpertConfig:
     hold_speed_ratios: tuple[float, ...] = (0.3, 0.6)
     speed_loss_cost: float = 2.0     # per fraction of the present speed given up
     brake_jerk: float = 3.0          # m/s^3, how fast a jerk-limited option's braking sets in and eases off
-    soft_decels: tuple[float, ...] = (1.0, 2.0, 3.0, 4.0)   # m/s^2, jerk-limited braking to a standstill
-    sudden_brake_cost: float = 0.3   # braking at once, for the jerk it costs the passengers
+    # m/s^2, jerk-limited braking to a standstill
+    soft_decels: tuple[float, ...] = (0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 5.0, 6.0)
+    sudden_brake_cost: float = 0.3   # braking at once, for the jerk it costs the passengers ...
+    # ... and per m/s^2 of its step from the planned acceleration beyond sudden_free_step: a
+    # step of 2 m/s^2 reads as ~5 m/s^3 of jerk on nuPlan's filtered 10 Hz signal (bound 4.13),
+    # so a sudden option is taken only where no jerk-limited one is clear.
+    sudden_step_cost: float = 0.5
+    sudden_free_step: float = 1.0    # m/s^2
     comfort_change_s: float = 3.2    # s, a lane change at cruise
     evasive_change_s: float = 2.1    # s, an evasive swerve (about 5 m/s^2 peak lateral at 3.5 m)
     min_change_m: float = 14.0       # m, shortest lateral manoeuvre
     boundary_clearance: float = 0.15  # m, between ego side and a road boundary
     road_follow_max_angle_deg: float = 30.0   # an actor heading this close to the road's axis ...
     road_follow_max_offset: float = 10.0      # m, ... this near the reference line follows the road
+    # ... unless the route turns off within its reach: route bends sharper than this are
+    # junction turns (12-15 m, worlds/layouts/crossings.py), the road's bends are 40 m or wider.
+    junction_turn_radius: float = 30.0        # m
     # Manoeuvres read from the actors' recent motion (see _manoeuvres).
     manoeuvre_window_s: float = 1.5   # s, the past the yaw rate and acceleration are fitted over
     manoeuvre_min_speed: float = 1.0  # m/s, slower samples have no reliable heading
@@ -102,7 +117,7 @@ class ExpertConfig:
     stop_cost: float = 3.0           # coming to a standstill behind something
     off_lane_cost: float = 0.6       # per lane width away from the reference lane, per plan
     oncoming_lane_cost: float = 0.8  # extra for a lane beyond the centre line (l > 1.75 on the presets)
-    oncoming_time_cost: float = 0.5  # per s the plan keeps the car's centre beyond the centre line
+    oncoming_time_cost: float = 1.0  # per s the plan keeps the car's centre beyond the centre line
     evasive_cost: float = 1.0
     switch_cost: float = 0.4         # changing the committed target
     reversal_cost: float = 3.0       # ... to one on the other side of the car, mid-manoeuvre
@@ -125,6 +140,18 @@ def _quintic(s: np.ndarray, s0: float, l0: float, dl0: float, lt: float, length:
     return np.where(s < s0, l0 + dl0 * (s - s0), out)
 
 
+def _route_curvature(frame: RouteFrame, signed: bool = False) -> tuple[np.ndarray, np.ndarray] | None:
+    """|Curvature| (1/m; signed: left positive) of the route at its segment midpoints
+    (stations, m), smoothed over three segments; None for a route of fewer than three segments."""
+    heading = np.unwrap(frame.heading(frame.s[:-1] + 1e-6))                # per segment
+    mid = 0.5 * (frame.s[:-1] + frame.s[1:])
+    if len(mid) < 3:
+        return None
+    kappa = np.gradient(heading, mid)
+    kappa = kappa if signed else np.abs(kappa)
+    return mid, np.convolve(kappa, np.ones(3) / 3, mode="same")
+
+
 class ExpertPlanner:
     name = "expert"
     privileged = True
@@ -143,6 +170,7 @@ class ExpertPlanner:
         # The last plan's time and its acceleration profile (on the cfg.dt grid): where a
         # new plan's speed tracking starts from.
         self._prev_accel: tuple[float, np.ndarray] | None = None
+        self._curvature: tuple[np.ndarray, np.ndarray] | None = None   # this plan's route, signed
         # Each actor's recent world states (t, x, y, yaw, speed), oldest first: the past its
         # manoeuvre is read from (privileged like its box: what it did so far, no script).
         self._history: dict[int, list[tuple[float, float, float, float, float]]] = {}
@@ -279,7 +307,7 @@ class ExpertPlanner:
         s, l = frame.project(xy)                                           # (R, K)
         dpsi = psi - frame.heading(s)                                      # (R, K)
         lanes = road_lanes(obs)
-        follows = self._follows_road(dpsi[:, 0], l[:, 0], lanes)
+        follows = self._follows_road(dpsi[:, 0], l[:, 0], lanes) & self._no_turn_within(frame, s)
         for r in np.flatnonzero(follows):
             s[r], l[r] = self._along_road(frame, xy[r], float(s[r, 0]), float(l[r, 0]))
             dpsi[r] = dpsi[r, 0] + (psi[r] - psi[r, 0])                    # its turn, relative to the road
@@ -354,6 +382,22 @@ class ExpertPlanner:
         return (np.abs(np.sin(dpsi)) < np.sin(np.radians(c.road_follow_max_angle_deg))) \
             & (np.abs(l) < road_follow_reach(lanes, c.road_follow_max_offset))
 
+    def _no_turn_within(self, frame: RouteFrame, s: np.ndarray) -> np.ndarray:
+        """(R,) bool: the route has no junction turn (curvature above 1 / junction_turn_radius)
+        within a track's stations s (R, K), 10 m either side. Where the route turns off at a
+        junction, the road an actor is on goes on straight: laid along the route's turn, a
+        bus going straight on in the lane beside the ego was read as turning with it, and
+        the ego cut across its path."""
+        curvature = _route_curvature(frame)
+        if curvature is None:
+            return np.ones(len(s), dtype=bool)
+        mid, kappa = curvature
+        turns = mid[kappa > 1.0 / self.cfg.junction_turn_radius]
+        if not turns.size:
+            return np.ones(len(s), dtype=bool)
+        lo, hi = s.min(axis=1) - 10.0, s.max(axis=1) + 10.0
+        return ~((turns[None, :] >= lo[:, None]) & (turns[None, :] <= hi[:, None])).any(axis=1)
+
     @staticmethod
     def _along_road(frame: RouteFrame, xy: np.ndarray, s_a: float, l_a: float
                     ) -> tuple[np.ndarray, np.ndarray]:
@@ -405,12 +449,10 @@ class ExpertPlanner:
         where the route bends (v^2 |curvature| <= max_lat_accel) and ahead of such bends
         (reachable with curve_decel)."""
         c = self.cfg
-        heading = np.unwrap(frame.heading(frame.s[:-1] + 1e-6))                # per segment
-        mid = 0.5 * (frame.s[:-1] + frame.s[1:])
-        if len(mid) < 3:
+        curvature = _route_curvature(frame)
+        if curvature is None:
             return np.array([s0, s0 + 1.0]), np.array([cruise, cruise])
-        kappa = np.abs(np.gradient(heading, mid))
-        kappa = np.convolve(kappa, np.ones(3) / 3, mode="same")
+        mid, kappa = curvature
         v_curve = np.minimum(cruise, np.sqrt(c.max_lat_accel / np.maximum(kappa, 1e-6)))
         # Backward pass: v(s) <= sqrt(v(s')^2 + 2 b (s' - s)) for every s' ahead.
         v = v_curve.copy()
@@ -418,19 +460,21 @@ class ExpertPlanner:
             v[i] = min(v[i], np.sqrt(v[i + 1] ** 2 + 2 * c.curve_decel * (mid[i + 1] - mid[i])))
         return mid, v
 
-    def _options(self, v0: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def _options(self, v0: float, a0: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Per longitudinal option (O,): its deceleration (m/s^2; 0 for option 0, the cruise
         tracking), the speed it brakes down to (m/s), whether its braking sets in and eases
         off at brake_jerk, and its cost before any conflict (m/s^2 of braking). Options
         1..len(decels) brake to a standstill at once (what an emergency needs; the
-        deceleration plus sudden_brake_cost); then hold_decels x hold_speed_ratios slow to a
-        fraction of v0 and keep it, which lets a crossing road user clear the lane without
-        stopping (plus speed_loss_cost per fraction of v0 given up); then soft_decels brake to
-        a standstill at a limited jerk (what the passengers feel: nuPlan's comfort bound on
+        deceleration plus sudden_brake_cost, plus sudden_step_cost per m/s^2 that the step
+        from the planned acceleration a0 exceeds sudden_free_step); then hold_decels x
+        hold_speed_ratios slow to a fraction of v0 and keep it, which lets a crossing road
+        user clear the lane without stopping (plus speed_loss_cost per fraction of v0 given
+        up); then soft_decels brake to a standstill at a limited jerk (what the passengers feel: nuPlan's comfort bound on
         longitudinal jerk is 4.13 m/s^3)."""
         c = self.cfg
         rows = [(0.0, 0.0, False, 0.0)]                                   # (decel, floor, soft, extra cost)
-        rows += [(d, 0.0, False, c.sudden_brake_cost) for d in c.decels]
+        step_cost = [c.sudden_step_cost * max(0.0, a0 + d - c.sudden_free_step) for d in c.decels]
+        rows += [(d, 0.0, False, c.sudden_brake_cost + sc) for d, sc in zip(c.decels, step_cost, strict=True)]
         rows += [(d, r * v0, True, c.speed_loss_cost * (1.0 - r))
                  for d in c.hold_decels for r in c.hold_speed_ratios]
         rows += [(d, 0.0, True, 0.0) for d in c.soft_decels]
@@ -511,11 +555,39 @@ class ExpertPlanner:
         passing = (gap_lon < c.lon_margin) & (gap_lat < c.lat_margin)
         following = ahead & (gap_lat < 0.2) & (gap_lon < c.follow_margin + c.headway_s * closing)
         overlap = passing | following
+        # Standing still in the path of an oncoming actor is no refuge, however far beyond
+        # the horizon it meets the car: the stop counts as meeting it at the horizon's end.
+        stopped = v_ego[:, -1] < 0.5                                          # (O,)
+        oncoming = ahead[:, :, -1] & (gap_lat[:, :, -1] < 0.2) & (interp["v_along"][None, :, -1] < -0.5)
+        overlap[:, :, -1] |= stopped[:, None] & oncoming
         hit = overlap[:, tracks["likely"]].any(axis=1)                       # (O, T)
         first = np.where(hit.any(axis=1), hit.argmax(axis=1), -1)
         crossed = overlap.any(axis=2)                                         # (O, N)
         extra = (crossed * tracks["unlikely_cost"][None]).max(axis=1)         # (O,)
+        if self._curvature is not None:   # a cost, not a conflict: it must never stall the car
+            tangent = self._tangent_conflict(centre, v_ego, lpath, sa, la, interp["across"][None], gap_lon,
+                                             np.abs(interp["v_along"][None]) < 0.5)
+            extra = np.maximum(extra, c.tangent_cost * tangent[:, tracks["likely"]].any(axis=(1, 2)))
         return first, extra
+
+    def _tangent_conflict(self, centre, v_ego, lpath, sa, la, across, gap_lon, standing) -> np.ndarray:
+        """(O, N, T) bool: a standing actor ahead within ttc_horizon_s that the car's straight
+        tangent would run into (an option that does costs tangent_cost). In route coordinates
+        the tangent at the car's centre is l(d) = l + l' d - curvature d^2 / 2 at a distance d
+        ahead: on a bend it leaves the lane toward the outside, and while the car steers back
+        into its lane it points across it. The time-to-collision score (nuPlan's, which moves the ego on at its velocity) fails a
+        car that passes a stopped one with the lateral margin alone there; a careful driver
+        passes wider or slower."""
+        c = self.cfg
+        mid, kappa = self._curvature
+        k_ego = np.interp(centre, mid, kappa)[:, None, :]                   # (O, 1, T) 1/m
+        l_ego = lpath(centre)[:, None, :]                                   # (O, 1, T) m
+        slope = (lpath(centre + 0.5) - lpath(centre - 0.5))[:, None, :]     # (O, 1, T) dl/ds over 1 m
+        d = sa - centre[:, None, :]                                         # (O, N, T) m ahead
+        l_tangent = l_ego + slope * d - 0.5 * k_ego * d**2
+        gap = np.abs(la - l_tangent) - c.ego_width / 2 - across
+        reach = (d > 0) & (gap_lon < v_ego[:, None, :] * c.ttc_horizon_s)
+        return standing & reach & (gap < c.tangent_margin)
 
     # ------------------------------------------------------------------ plan
     def plan(self, observation: Observation) -> Plan:
@@ -525,6 +597,7 @@ class ExpertPlanner:
             self._cruise = max(v0, 0.0)
         cruise = self._cruise
         frame = RouteFrame(observation.route)
+        self._curvature = _route_curvature(frame, signed=True)
         pos, yaw = ego_pose(observation)
         s0, l0 = (float(x) for x in frame.project(pos))
         dl0, ddl0 = self._previous_slope(frame, s0)
@@ -534,7 +607,7 @@ class ExpertPlanner:
         a0 = self._planned_accel(float(observation.timestamp))
         s_prof = self._profiles(v0, cruise, self._speed_limit(frame, s0, cruise), s0, a0)   # (O, T+1)
         v_ref = max(v0, cruise, 3.0)
-        option_costs = self._options(v0)[3]
+        option_costs = self._options(v0, a0)[3]
 
         candidates = []
         lanes = road_lanes(observation)
