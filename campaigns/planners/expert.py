@@ -469,8 +469,8 @@ class ExpertPlanner:
         from the planned acceleration a0 exceeds sudden_free_step); then hold_decels x
         hold_speed_ratios slow to a fraction of v0 and keep it, which lets a crossing road
         user clear the lane without stopping (plus speed_loss_cost per fraction of v0 given
-        up); then soft_decels brake to a standstill at a limited jerk (what the passengers feel: nuPlan's comfort bound on
-        longitudinal jerk is 4.13 m/s^3)."""
+        up); then soft_decels brake to a standstill at a limited jerk (what the passengers
+        feel: nuPlan's comfort bound on longitudinal jerk is 4.13 m/s^3)."""
         c = self.cfg
         rows = [(0.0, 0.0, False, 0.0)]                                   # (decel, floor, soft, extra cost)
         step_cost = [c.sudden_step_cost * max(0.0, a0 + d - c.sudden_free_step) for d in c.decels]
@@ -575,9 +575,9 @@ class ExpertPlanner:
         tangent would run into (an option that does costs tangent_cost). In route coordinates
         the tangent at the car's centre is l(d) = l + l' d - curvature d^2 / 2 at a distance d
         ahead: on a bend it leaves the lane toward the outside, and while the car steers back
-        into its lane it points across it. The time-to-collision score (nuPlan's, which moves the ego on at its velocity) fails a
-        car that passes a stopped one with the lateral margin alone there; a careful driver
-        passes wider or slower."""
+        into its lane it points across it. The time-to-collision score (nuPlan's, which moves
+        the ego on at its velocity) fails a car that passes a stopped one with the lateral
+        margin alone there; a careful driver passes wider or slower."""
         c = self.cfg
         mid, kappa = self._curvature
         k_ego = np.interp(centre, mid, kappa)[:, None, :]                   # (O, 1, T) 1/m
