@@ -85,6 +85,7 @@ class VehicleParams:
 
 
 WHEELS = ("fl", "fr", "rl", "rr")
+_NO_TORQUE = (0.0, 0.0, 0.0, 0.0)
 
 
 def ackermann(delta: float, p: VehicleParams) -> tuple[float, float]:
@@ -212,6 +213,27 @@ class Car:
         self.act_brake = np.array([model.actuator(f"{name}_brake_{w}").id for w in WHEELS])
         self._qpos, self._qvel = data.qpos, data.qvel  # views into MjData (valid while it lives)
         self._xfrc = data.xfrc_applied[self.body_id]
+        # Per-step reads go through fixed views and one tolist() each (Python floats, the
+        # same values as float(v[i])): the root position, quaternion, linear and angular velocity.
+        a, v = self.qpos_adr, self.qvel_adr
+        self._pos_view, self._quat_view = data.qpos[a:a + 2], data.qpos[a + 3:a + 7]
+        self._vel_view, self._omega_view = data.qvel[v:v + 2], data.qvel[v + 3:v + 6]
+        self._ctrl = data.ctrl
+        # Per-step constants, computed once by the same expressions (so the same bits) as the
+        # per-step code used to: `resistance` and `ackermann` evaluate these prefixes first.
+        p = params
+        self._max_steer = p.max_steer
+        self._max_drive, self._max_brake = p.max_drive_accel, p.max_brake_decel
+        self._eff_mass = p.effective_mass
+        self._radius = p.wheel_radius
+        self._max_power = p.max_power
+        self._front_share, self._rear_share = p.brake_front_share, 1 - p.brake_front_share
+        self._roll_k = p.rolling_coeff * p.mass * GRAVITY          # (rolling_coeff * mass) * g
+        self._drag_k = 0.5 * p.air_density * p.drag_area           # (0.5 * rho) * Cd A
+        self._wheelbase, self._half_track = p.wheelbase, p.track / 2
+        self._ids_steer = (int(self.act_steer[0]), int(self.act_steer[1]))
+        self._ids_drive = tuple(int(i) for i in self.act_drive)
+        self._dt_consts: tuple[float, float, float] = (math.nan, 0.0, 0.0)  # (dt, steer step, filter alpha)
         self.steer_cmd = 0.0       # rate-limited bicycle angle, rad
         self.ax_filtered = 0.0     # m/s^2
         self._prev_v = (0.0, 0.0)
@@ -219,27 +241,24 @@ class Car:
         self.last_brake_torque = (0.0, 0.0, 0.0, 0.0)
 
     # --- state ----------------------------------------------------------------------
-    # Scalar reads through cached array views: these run several times per 2 ms step.
+    # Scalar reads through cached array views (one tolist() per view): these run several
+    # times per 2 ms step. The formulas and their evaluation order are the physics': keep them.
     def pose(self) -> tuple[float, float, float]:
         """Rear-axle x, y (m) and yaw (rad) in the world frame."""
-        q, a = self._qpos, self.qpos_adr
-        w, x, y, z = float(q[a + 3]), float(q[a + 4]), float(q[a + 5]), float(q[a + 6])
-        yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-        return float(q[a]), float(q[a + 1]), yaw
+        w, x, y, z = self._quat_view.tolist()
+        px, py = self._pos_view.tolist()
+        return px, py, math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
 
     def velocity_world(self) -> np.ndarray:
         """(2,) planar velocity of the rear-axle centre, m/s, world frame."""
-        return self._qvel[self.qvel_adr:self.qvel_adr + 2].copy()
+        return self._vel_view.copy()
 
     def yaw_rate(self) -> float:
         """rad/s about the world z axis (the free joint's angular velocity is in the body
         frame: world z = third row of the body rotation times it)."""
-        q, a = self._qpos, self.qpos_adr
-        w, x, y, z = float(q[a + 3]), float(q[a + 4]), float(q[a + 5]), float(q[a + 6])
-        v = self._qvel
-        b = self.qvel_adr + 3
-        return (2 * (x * z - w * y) * float(v[b]) + 2 * (y * z + w * x) * float(v[b + 1])
-                + (1 - 2 * (x * x + y * y)) * float(v[b + 2]))
+        w, x, y, z = self._quat_view.tolist()
+        o0, o1, o2 = self._omega_view.tolist()
+        return 2 * (x * z - w * y) * o0 + 2 * (y * z + w * x) * o1 + (1 - 2 * (x * x + y * y)) * o2
 
     def steering(self) -> float:
         q = self._qpos
@@ -250,13 +269,16 @@ class Car:
         return np.array([self._qvel[i] for i in self.spin_qvel])
 
     def state(self) -> VehicleState:
-        x, y, yaw = self.pose()
-        v = self._qvel
-        vx_w, vy_w = float(v[self.qvel_adr]), float(v[self.qvel_adr + 1])
+        # pose(), yaw_rate() and the body-frame velocity from one read of each view.
+        w, x, y, z = self._quat_view.tolist()
+        yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+        px, py = self._pos_view.tolist()
+        vx_w, vy_w = self._vel_view.tolist()
+        o0, o1, o2 = self._omega_view.tolist()
+        yaw_rate = 2 * (x * z - w * y) * o0 + 2 * (y * z + w * x) * o1 + (1 - 2 * (x * x + y * y)) * o2
         c, s = math.cos(yaw), math.sin(yaw)
-        return VehicleState(x=x, y=y, yaw=yaw, vx=c * vx_w + s * vy_w, vy=-s * vx_w + c * vy_w,
-                            yaw_rate=self.yaw_rate(), ax=float(self.ax_filtered), steering=self.steering(),
-                            t=float(self.d.time))
+        return VehicleState(px, py, yaw, c * vx_w + s * vy_w, -s * vx_w + c * vy_w, yaw_rate,
+                            float(self.ax_filtered), self.steering(), float(self.d.time))
 
     # --- reset ----------------------------------------------------------------------
     def place(self, state: VehicleState) -> None:
@@ -288,43 +310,55 @@ class Car:
             self.d.ctrl[i] = ang
 
     # --- actuation ------------------------------------------------------------------
+    def _constants_for(self, dt: float) -> tuple[float, float, float]:
+        """(dt, steering step per physics step rad, ax filter gain), cached for the last dt."""
+        if dt != self._dt_consts[0]:
+            self._dt_consts = (dt, self.p.max_steer_rate * dt, dt / (0.05 + dt))
+        return self._dt_consts
+
     def apply(self, actuation: Actuation, dt: float) -> None:
         """Turn a request into actuator commands for the next physics step of dt s.
-        Scalar math on purpose: this runs every 2 ms step."""
-        p = self.p
-        req = min(max(float(actuation.steering), -p.max_steer), p.max_steer)
-        step = p.max_steer_rate * dt
+        Scalar math on purpose: this runs every 2 ms step. `ackermann`, `pose` and
+        `resistance` are inlined with their expressions unchanged (the same bits)."""
+        step = self._constants_for(dt)[1]
+        ms = self._max_steer
+        req = min(max(float(actuation.steering), -ms), ms)
         self.steer_cmd += min(max(req - self.steer_cmd, -step), step)
-        left, right = ackermann(self.steer_cmd, p)
-        ctrl = self.d.ctrl
-        ctrl[self.act_steer[0]] = left
-        ctrl[self.act_steer[1]] = right
+        t = math.tan(self.steer_cmd)
+        wb, half = self._wheelbase, self._half_track
+        ctrl = self._ctrl
+        i_left, i_right = self._ids_steer
+        ctrl[i_left] = math.atan(wb * t / (wb - half * t))
+        ctrl[i_right] = math.atan(wb * t / (wb + half * t))
 
-        accel = min(max(float(actuation.acceleration), -p.max_brake_decel), p.max_drive_accel)
-        _, _, yaw = self.pose()
+        accel = min(max(float(actuation.acceleration), -self._max_brake), self._max_drive)
+        w, x, y, z = self._quat_view.tolist()
+        yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
         c, s = math.cos(yaw), math.sin(yaw)
-        v = self._qvel
-        v_long = c * float(v[self.qvel_adr]) + s * float(v[self.qvel_adr + 1])
-        resist = self.resistance(v_long)
+        vx, vy = self._vel_view.tolist()
+        v_long = c * vx + s * vy
+        resist = self._roll_k * math.tanh(v_long / 0.5) + self._drag_k * v_long * abs(v_long)
         # Drag and rolling resistance act on the chassis as an external force (the plane has none).
-        self._xfrc[0] = -resist * c
-        self._xfrc[1] = -resist * s
-        force = p.effective_mass * accel + resist  # N at the contact patches, forward +
-        r = p.wheel_radius
+        xfrc = self._xfrc
+        xfrc[0] = -resist * c
+        xfrc[1] = -resist * s
+        force = self._eff_mass * accel + resist  # N at the contact patches, forward +
+        r = self._radius
         if force >= 0.0:
-            force = min(force, p.max_power / max(abs(v_long), 1.0))
-            drive = (force * r / 4,) * 4
-            brake = (0.0, 0.0, 0.0, 0.0)
+            force = min(force, self._max_power / max(abs(v_long), 1.0))
+            tq = force * r / 4
+            drive = (tq, tq, tq, tq)
+            brake = _NO_TORQUE
         else:
             total = -force * r
-            front = p.brake_front_share * total / 2
-            rear = (1 - p.brake_front_share) * total / 2
-            drive = (0.0, 0.0, 0.0, 0.0)
+            front = self._front_share * total / 2
+            rear = self._rear_share * total / 2
+            drive = _NO_TORQUE
             brake = (front, front, rear, rear)
-        for i, tq in zip(self.act_drive, drive, strict=True):
-            ctrl[i] = tq
+        i0, i1, i2, i3 = self._ids_drive
+        ctrl[i0], ctrl[i1], ctrl[i2], ctrl[i3] = drive
         if brake != self.last_brake_torque:  # model writes only when the brake changes
-            kv = p.brake_kv if brake[0] > 0.0 else 0.0
+            kv = self.p.brake_kv if brake[0] > 0.0 else 0.0
             for i, tq in zip(self.act_brake, brake, strict=True):
                 self.m.actuator_gainprm[i, 0] = kv
                 self.m.actuator_biasprm[i, 2] = -kv
@@ -341,11 +375,12 @@ class Car:
 
     def after_step(self, dt: float) -> None:
         """Update the filtered longitudinal acceleration (time constant 50 ms)."""
-        v = self._qvel
-        vx, vy = float(v[self.qvel_adr]), float(v[self.qvel_adr + 1])
-        ax_w, ay_w = (vx - self._prev_v[0]) / dt, (vy - self._prev_v[1]) / dt
+        alpha = self._constants_for(dt)[2]
+        vx, vy = self._vel_view.tolist()
+        prev_x, prev_y = self._prev_v
+        ax_w, ay_w = (vx - prev_x) / dt, (vy - prev_y) / dt
         self._prev_v = (vx, vy)
-        _, _, yaw = self.pose()
+        w, x, y, z = self._quat_view.tolist()
+        yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
         a_long = math.cos(yaw) * ax_w + math.sin(yaw) * ay_w
-        alpha = dt / (0.05 + dt)
         self.ax_filtered += alpha * (a_long - self.ax_filtered)

@@ -39,6 +39,14 @@ MAP_RANGE = (60.0, 40.0)  # ground-truth map crop in the ego frame: |x| <= 60 m,
 
 _UNSTABLE = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS,
              mujoco.mjtWarning.mjWARN_BADQVEL)
+_UNSTABLE_SLICE = slice(min(int(w) for w in _UNSTABLE), max(int(w) for w in _UNSTABLE) + 1)
+assert _UNSTABLE_SLICE.stop - _UNSTABLE_SLICE.start == len(_UNSTABLE)  # adjacent in mjtWarning
+# Up to this many actors are moved with scalar math per step (cheaper than numpy on a
+# handful of values; the same operations, so the same bits); more take the vectorised path.
+_SCALAR_ACTORS = 4
+# Extra distance, m, on top of the ego's and an actor's bounding radii below which a classic
+# world scans MuJoCo's contact list for an ego-actor contact (covers suspension travel).
+_CONTACT_SLACK = 1.0
 
 
 @dataclass(frozen=True)
@@ -207,7 +215,8 @@ class World:
         self.car = Car(self.model, self.data, params)
         self._mocap = np.array([int(self.model.body_mocapid[self.model.body(f"actor{i}").id])
                                 for i in range(len(actors))], dtype=int)
-        self._warnings = [self.data.warning[int(w)] for w in _UNSTABLE]  # cached: read every step
+        # A live view of the unstable-state warnings' counters (read every step).
+        self._unstable_counts = self.data.warning.number[_UNSTABLE_SLICE]
         self.contacts = ContactMonitor(self.model, actors, scenery_kinds=tuple(
             it.kind for it in self.scenery.items) if self.scenery is not None else ())
         # Non-classic worlds count the ego body's contacts in a sensor: no scan without one.
@@ -221,6 +230,33 @@ class World:
         self.dt = float(self.model.opt.timestep)
         assert abs(self.dt - TIMESTEP) < 1e-12
         self.reset()
+        self._contact_gate()
+
+    def _contact_gate(self) -> None:
+        """How `advance` decides to scan the contact list (which costs more than the rest of
+        the collision check): "touch" (worlds with a contact sensor on the ego body: scan
+        when it reads a touch), "never" (no actors and no scenery: nothing to hit) or "near"
+        (classic worlds: scan when some actor's bounding sphere, grown by _CONTACT_SLACK,
+        reaches the ego's at the step's start, where MuJoCo finds the step's contacts). A
+        skipped scan is one that would have found nothing: results do not change."""
+        if self._touch >= 0:
+            self._gate = "touch"
+            return
+        if not self.tracks:
+            self._gate = "never"
+            return
+        self._gate = "near"
+        m, d = self.model, self.data     # after reset: poses of the placed car and actors
+        is_ego, actor_of = self.contacts.is_ego, self.contacts.actor_of
+        collides = (m.geom_contype != 0) | (m.geom_conaffinity != 0)
+        reach = np.linalg.norm(d.geom_xpos - d.xpos[m.geom_bodyid], axis=1) + m.geom_rbound + m.geom_margin
+        ego = is_ego & collides
+        # Bounding radius about the ego body's origin (the free joint position, read per step).
+        r_ego = float(np.max(np.linalg.norm(d.geom_xpos[ego] - d.xpos[self.car.body_id], axis=1)
+                             + m.geom_rbound[ego] + m.geom_margin[ego]))
+        r_actor = [float(np.max(reach[(actor_of == j) & collides], initial=0.0))
+                   for j in range(len(self.tracks))]
+        self._reach2 = [(r_ego + r + _CONTACT_SLACK) ** 2 for r in r_actor]
 
     def _buffer_size(self) -> tuple[int, int] | None:
         if self.render_size is None:
@@ -256,21 +292,42 @@ class World:
         after): per step the mocap poses are then one vectorised interpolation."""
         t_end = max([float(tr.t[-1]) for tr in self.tracks] + [0.0]) + ACTOR_TABLE_DT
         self._table_t = np.arange(0.0, t_end + ACTOR_TABLE_DT, ACTOR_TABLE_DT)
+        self._k_max = len(self._table_t) - 1.000001
+        self._actor_xy: list = [(0.0, 0.0)] * len(self.tracks)  # where _move_actors put them, m
         if self.tracks:
             self._table = np.stack([tr.pose_table(self._table_t) for tr in self.tracks])  # (N, T, 3)
+            # The same samples as Python floats, one row (x0, y0, yaw0, x1, ...) per time.
+            self._rows = self._table.transpose(1, 0, 2).reshape(len(self._table_t), -1).tolist()
 
     def _move_actors(self, t: float) -> None:
         if not self.tracks:
             return
-        k = min(max(t / ACTOR_TABLE_DT, 0.0), len(self._table_t) - 1.000001)
+        k = min(max(t / ACTOR_TABLE_DT, 0.0), self._k_max)
         i = int(k)
         f = k - i
+        # The actors are the model's only mocap bodies, in order: plain slices of cached views.
+        if len(self.tracks) <= _SCALAR_ACTORS:
+            # Element by element what the vectorised path computes: a * (1 - f) + b * f.
+            g = 1.0 - f
+            a, b = self._rows[i], self._rows[i + 1]
+            pos, quat, xy = self._mocap_pos, self._mocap_quat, self._actor_xy
+            for j in range(len(self.tracks)):
+                o = 3 * j
+                x = a[o] * g + b[o] * f
+                y = a[o + 1] * g + b[o + 1] * f
+                half = (a[o + 2] * g + b[o + 2] * f) / 2
+                pos[j, 0] = x
+                pos[j, 1] = y
+                quat[j, 0] = math.cos(half)
+                quat[j, 3] = math.sin(half)
+                xy[j] = (x, y)
+            return
         pose = self._table[:, i] * (1.0 - f) + self._table[:, i + 1] * f  # (N, 3)
         half = pose[:, 2] / 2
-        # The actors are the model's only mocap bodies, in order: plain slices of cached views.
         self._mocap_pos[:, :2] = pose[:, :2]
         self._mocap_quat[:, 0] = np.cos(half)
         self._mocap_quat[:, 3] = np.sin(half)
+        self._actor_xy = pose[:, :2].tolist()
 
     def step(self, actuation: Actuation) -> VehicleState:
         """One physics step of dt holding `actuation`; the ego's state after it. Raises
@@ -281,30 +338,43 @@ class World:
     def advance(self, actuation: Actuation) -> None:
         """`step` without reading the ego's state back (a closed loop needs it only at its
         control steps: reading it costs as much as a third of the step's Python work)."""
-        t = self.data.time
-        self.car.apply(actuation, self.dt)  # actuators and the drag / rolling-resistance force
-        v_before = self.car.velocity_world()
-        mujoco.mj_step(self.model, self.data)  # contacts use the actors' poses at t
+        d, car = self.data, self.car
+        t = d.time
+        car.apply(actuation, self.dt)  # actuators and the drag / rolling-resistance force
+        scan = self.collision is None and self._gate != "never"
+        if scan and self._gate == "near":
+            # MuJoCo finds this step's contacts at the poses now: an actor out of reach cannot touch.
+            ex, ey = car._pos_view.tolist()
+            scan = False
+            for (ax, ay), r2 in zip(self._actor_xy, self._reach2, strict=True):
+                dx, dy = ax - ex, ay - ey
+                if dx * dx + dy * dy < r2:
+                    scan = True
+                    break
+        v_before = car._vel_view.tolist() if scan else None   # (vx, vy) m/s, world, before the step
+        mujoco.mj_step(self.model, d)  # contacts use the actors' poses at t
         self._check_divergence(t)
-        self._move_actors(self.data.time)      # actors (and the next step's contacts) at the new time
-        self.car.after_step(self.dt)
-        touched = self._touch < 0 or self._sensordata[self._touch] > 0
-        if self.collision is None and self.data.ncon and touched:
-            hit = self.contacts.first_ego_actor_contact(self.data)
-            if hit is not None and hit[0] >= len(self.tracks):   # scenery: it stands still
-                item = self.scenery.items[hit[0] - len(self.tracks)]
-                self.collision = Collision(time=float(t), actor_id=SCENERY_ID,
-                                           actor_kind=f"scenery:{item.kind}",
-                                           impact_speed=float(np.linalg.norm(v_before)),
-                                           ego_velocity=v_before, actor_velocity=np.zeros(2), position=hit[1])
-            elif hit is not None:
-                idx, pos = hit
-                tr = self.tracks[idx]
-                v_act = tr.velocity(t)
-                self.collision = Collision(time=float(t), actor_id=int(tr.spec.actor_id),
-                                           actor_kind=tr.spec.kind,
-                                           impact_speed=float(np.linalg.norm(v_before - v_act)),
-                                           ego_velocity=v_before, actor_velocity=v_act, position=pos)
+        self._move_actors(d.time)      # actors (and the next step's contacts) at the new time
+        car.after_step(self.dt)
+        if scan and d.ncon and (self._gate == "near" or self._sensordata[self._touch] > 0):
+            hit = self.contacts.first_ego_actor_contact(d)
+            if hit is not None:
+                self.collision = self._collision(hit, float(t), np.array(v_before))
+
+    def _collision(self, hit: tuple[int, np.ndarray], t: float, v_before: np.ndarray) -> Collision:
+        """The Collision of a contact `hit` (obstacle index, xy) found in the step from t (s),
+        the ego moving at v_before (2,) m/s, world."""
+        if hit[0] >= len(self.tracks):   # scenery: it stands still
+            item = self.scenery.items[hit[0] - len(self.tracks)]
+            return Collision(time=t, actor_id=SCENERY_ID, actor_kind=f"scenery:{item.kind}",
+                             impact_speed=float(np.linalg.norm(v_before)),
+                             ego_velocity=v_before, actor_velocity=np.zeros(2), position=hit[1])
+        idx, pos = hit
+        tr = self.tracks[idx]
+        v_act = tr.velocity(t)
+        return Collision(time=t, actor_id=int(tr.spec.actor_id), actor_kind=tr.spec.kind,
+                         impact_speed=float(np.linalg.norm(v_before - v_act)),
+                         ego_velocity=v_before, actor_velocity=v_act, position=pos)
 
     def run(self, actuation: Actuation, duration: float) -> VehicleState:
         """Step for `duration` s (a whole number of physics steps) holding `actuation`."""
@@ -318,12 +388,9 @@ class World:
         """MuJoCo resets the data (time back to 0) when it finds a bad qpos / qvel / qacc and
         counts a warning; a time that did not advance is the cheap sign to look closer."""
         d = self.data
-        v = self.car._qvel
-        a = self.car.qvel_adr
-        vx, vy = float(v[a]), float(v[a + 1])
-        warned = self._warnings[0].number + self._warnings[1].number + self._warnings[2].number
+        vx, vy = self.car._vel_view.tolist()
         fine = math.isfinite(vx + vy) and abs(vx) < 200.0 and abs(vy) < 200.0
-        if not warned and d.time > t_before and fine:
+        if fine and d.time > t_before and not any(self._unstable_counts.tolist()):
             return
         for w in _UNSTABLE:
             if d.warning[w].number > 0:
