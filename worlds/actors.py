@@ -134,7 +134,10 @@ class ActorTrack:
 
     def yaw(self, t: float) -> float:
         """Heading, rad: along the motion; before moving the spec's yaw, after stopping the last heading."""
-        v = self.velocity(t)
+        return self.yaw_with(t, self.velocity(t))
+
+    def yaw_with(self, t: float, v: np.ndarray) -> float:
+        """`yaw(t)` given v = velocity(t) (2,) m/s, for callers that already have it."""
         if np.hypot(*v) > 0.05:
             return math.atan2(v[1], v[0])
         n = len(self._seg_heading)

@@ -321,9 +321,12 @@ class Car:
         Scalar math on purpose: this runs every 2 ms step. `ackermann`, `pose` and
         `resistance` are inlined with their expressions unchanged (the same bits)."""
         step = self._constants_for(dt)[1]
+        # Clamps as conditionals: min(max(x, lo), hi) returns the same (NaN and -0.0 included).
         ms = self._max_steer
-        req = min(max(float(actuation.steering), -ms), ms)
-        self.steer_cmd += min(max(req - self.steer_cmd, -step), step)
+        req = float(actuation.steering)
+        req = -ms if req < -ms else (ms if req > ms else req)
+        delta = req - self.steer_cmd
+        self.steer_cmd += -step if delta < -step else (step if delta > step else delta)
         t = math.tan(self.steer_cmd)
         wb, half = self._wheelbase, self._half_track
         ctrl = self._ctrl
@@ -331,7 +334,9 @@ class Car:
         ctrl[i_left] = math.atan(wb * t / (wb - half * t))
         ctrl[i_right] = math.atan(wb * t / (wb + half * t))
 
-        accel = min(max(float(actuation.acceleration), -self._max_brake), self._max_drive)
+        accel = float(actuation.acceleration)
+        lo, hi = -self._max_brake, self._max_drive
+        accel = lo if accel < lo else (hi if accel > hi else accel)
         w, x, y, z = self._quat_view.tolist()
         yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
         c, s = math.cos(yaw), math.sin(yaw)

@@ -225,6 +225,11 @@ class World:
         self._build_pose_table()
         assert np.array_equal(self._mocap, np.arange(len(actors)))
         self._mocap_pos, self._mocap_quat = self.data.mocap_pos, self.data.mocap_quat
+        # Flat views of the same memory for the scalar writes: actor j at 3j (pos) and 4j (quat).
+        # (MjData's arrays are C-contiguous, so reshape gives views, not copies.)
+        assert self._mocap_pos.flags.c_contiguous and self._mocap_quat.flags.c_contiguous
+        self._mocap_pos_flat = self._mocap_pos.reshape(-1)
+        self._mocap_quat_flat = self._mocap_quat.reshape(-1)
         self.collision: Collision | None = None
         self._renderer = None
         self.dt = float(self.model.opt.timestep)
@@ -310,16 +315,16 @@ class World:
             # Element by element what the vectorised path computes: a * (1 - f) + b * f.
             g = 1.0 - f
             a, b = self._rows[i], self._rows[i + 1]
-            pos, quat, xy = self._mocap_pos, self._mocap_quat, self._actor_xy
+            pos, quat, xy = self._mocap_pos_flat, self._mocap_quat_flat, self._actor_xy
             for j in range(len(self.tracks)):
                 o = 3 * j
                 x = a[o] * g + b[o] * f
                 y = a[o + 1] * g + b[o + 1] * f
                 half = (a[o + 2] * g + b[o + 2] * f) / 2
-                pos[j, 0] = x
-                pos[j, 1] = y
-                quat[j, 0] = math.cos(half)
-                quat[j, 3] = math.sin(half)
+                pos[o] = x
+                pos[o + 1] = y
+                quat[4 * j] = math.cos(half)
+                quat[4 * j + 3] = math.sin(half)
                 xy[j] = (x, y)
             return
         pose = self._table[:, i] * (1.0 - f) + self._table[:, i + 1] * f  # (N, 3)
@@ -452,7 +457,7 @@ class World:
             xy, v = tr.position(t), tr.velocity(t)
             L, W, H = tr.size
             out.append(ActorState(int(tr.spec.actor_id), tr.spec.kind, bool(tr.spec.target), float(xy[0]),
-                                  float(xy[1]), H / 2, tr.yaw(t), float(v[0]), float(v[1]), L, W, H))
+                                  float(xy[1]), H / 2, tr.yaw_with(t, v), float(v[0]), float(v[1]), L, W, H))
         return out
 
     def _track(self, actor_id: int) -> ActorTrack:
