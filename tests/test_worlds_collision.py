@@ -81,3 +81,27 @@ def test_runs_are_deterministic():
     assert (ca is None) == (cb is None)
     if ca is not None:
         assert (ca.time, ca.impact_speed) == (cb.time, cb.impact_speed)
+
+
+@pytest.mark.parametrize("n_actors", [1, 6])   # scalar actor poses (<= 4) and the vectorised path
+def test_contact_gate_skips_only_scans_that_find_nothing(n_actors):
+    # A classic world scans MuJoCo's contact list only when an actor is within reach of the
+    # ego: scanning it every step as well must find no contact the world did not report,
+    # and the first one in the same step.
+    specs = [ActorSpec("pedestrian", [(0.0, 30.0, -6.0), (4.0, 30.0, 0.0)])]
+    specs += [ActorSpec("car", [(0.0, 60.0 + 15 * i, 3.5), (10.0, 10.0 * i, 3.5)])
+              for i in range(n_actors - 1)]
+    w = build_world("straight", actors=specs, ego_speed=7.5, render_size=None)
+    assert w._gate == "near"
+    skipped = 0
+    for _ in range(int(8.0 / w.dt)):
+        w.advance(Actuation(0.0, 0.0))
+        hit = w.contacts.first_ego_actor_contact(w.data)
+        if w.collision is None:
+            assert hit is None
+        else:
+            assert hit is not None and w.collision.actor_id == w.tracks[hit[0]].spec.actor_id
+            break
+        skipped += 1
+    assert w.collision is not None and w.collision.actor_kind == "pedestrian"
+    assert skipped > 100
