@@ -8,6 +8,7 @@ path extends along its end tangents, so every s maps to a point.
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 
@@ -115,6 +116,7 @@ class Path:
         self.segments = list(segments)
         self.s_start = float(s_start)
         self._starts = np.cumsum([0.0] + [seg.length for seg in segments])[:-1] + self.s_start
+        self._starts_list: list[float] = self._starts.tolist()  # for scalar look-ups (bisect)
         self.length = float(sum(seg.length for seg in segments))
         self.s_end = self.s_start + self.length
 
@@ -150,9 +152,10 @@ class Path:
 
     # --- queries --------------------------------------------------------------------
     def _locate(self, s: float) -> tuple[Segment, float]:
-        i = int(np.searchsorted(self._starts, s, side="right")) - 1
+        # bisect_right on the same values = np.searchsorted(side="right") (NaN included: past the end).
+        i = bisect.bisect_right(self._starts_list, s) - 1
         i = min(max(i, 0), len(self.segments) - 1)
-        return self.segments[i], s - float(self._starts[i])
+        return self.segments[i], s - self._starts_list[i]
 
     def position(self, s: float, l: float = 0.0) -> np.ndarray:
         """World (x, y), m, of route coordinates (s, l), m."""
