@@ -130,14 +130,21 @@ def _quintic(s: np.ndarray, s0: float, l0: float, dl0: float, lt: float, length:
     s0 + length. Starting from the previous plan's curvature keeps the lateral acceleration
     continuous from one plan to the next (a profile restarted with none makes a step in the
     steering every plan, which the passengers feel as lateral jerk)."""
+    s = np.asarray(s, dtype=float)
     u = np.clip((s - s0) / length, 0.0, 1.0)
-    # Quintic Hermite basis in u with derivatives scaled by length.
-    h0 = 1 - 10 * u**3 + 15 * u**4 - 6 * u**5
-    h1 = u - 6 * u**3 + 8 * u**4 - 3 * u**5
-    h2 = 0.5 * u**2 - 1.5 * u**3 + 1.5 * u**4 - 0.5 * u**5
-    h5 = 10 * u**3 - 15 * u**4 + 6 * u**5
-    out = l0 * h0 + dl0 * length * h1 + ddl0 * length**2 * h2 + lt * h5
-    return np.where(s < s0, l0 + dl0 * (s - s0), out)
+    # Quintic Hermite basis in u with derivatives scaled by length, in Horner form (the
+    # planner evaluates it on every option's footprint: tens of thousands of points a plan):
+    # h5 = 10u^3 - 15u^4 + 6u^5 (h0 = 1 - h5), h1 = u - 6u^3 + 8u^4 - 3u^5,
+    # h2 = u^2/2 - 3u^3/2 + 3u^4/2 - u^5/2.
+    u2 = u * u
+    u3 = u2 * u
+    out = l0 + (lt - l0) * (u3 * (10.0 + u * (-15.0 + 6.0 * u)))
+    if dl0 != 0.0:
+        out += dl0 * length * (u - u3 * (6.0 + u * (-8.0 + 3.0 * u)))
+        out = np.where(s < s0, l0 + dl0 * (s - s0), out)
+    if ddl0 != 0.0:
+        out += ddl0 * length**2 * (0.5 * u2 - u3 * (1.5 + u * (-1.5 + 0.5 * u)))
+    return out
 
 
 def _route_curvature(frame: RouteFrame, signed: bool = False) -> tuple[np.ndarray, np.ndarray] | None:
@@ -434,6 +441,13 @@ class ExpertPlanner:
                 segs.append(np.stack([w[:-1], w[1:]], axis=1))
         return np.concatenate(segs, axis=0) if segs else None
 
+    def _too_close(self, pts: np.ndarray, segs: np.ndarray, clearance: float) -> bool:
+        """Whether any point (P, 2) lies within `clearance` (m) of a segment (M, 2, 2); only
+        the segments whose bounding box comes that near the points' are measured."""
+        lo, hi = pts.min(axis=0) - clearance, pts.max(axis=0) + clearance
+        near = np.all(segs.max(axis=1) >= lo, axis=1) & np.all(segs.min(axis=1) <= hi, axis=1)
+        return bool(near.any()) and float(self._distance_to_segments(pts, segs[near]).min()) < clearance
+
     @staticmethod
     def _distance_to_segments(p: np.ndarray, segs: np.ndarray) -> np.ndarray:
         """Distance (P,) from points (P, 2) to the nearest of segments (M, 2, 2)."""
@@ -632,8 +646,7 @@ class ExpertPlanner:
                 if bounds is not None:
                     ss = s0 + np.linspace(0.0, max(s_prof[0, -1], length) + c.ego_length, 40)
                     pts = frame.position(ss, lpath(ss))
-                    clearance = np.min(self._distance_to_segments(pts, bounds))
-                    if clearance < c.ego_width / 2 + c.boundary_clearance:
+                    if self._too_close(pts, bounds, c.ego_width / 2 + c.boundary_clearance):
                         continue
                 first, unlikely_extra = self._first_conflict(s_prof, lpath, s0, tracks)
                 free = np.flatnonzero(first < 0)
