@@ -88,15 +88,20 @@ def test_an_oncoming_vehicle_in_a_bend_keeps_its_lane_in_route_coordinates(s_act
     assert tracks["s"][0, 0] == pytest.approx(s0 + s_actor, abs=0.2)
 
 
-def test_road_following_changes_nothing_on_a_straight_road():
-    route = make_straight().routes["straight"]
-    obs = _oncoming_observation(route, 0.0, 80.0, 3.5, 10.0)
-    expert = ExpertPlanner()
+def _straight_track(obs: Observation) -> tuple[dict, bool]:
+    """The expert's tracks for obs, and whether the first actor's row is the plain route
+    projection of its predicted (straight, world-frame) track."""
     frame = RouteFrame(obs.route)
-    tracks = expert._actor_tracks(obs, frame)
+    tracks = ExpertPlanner()._actor_tracks(obs, frame)
     world = obs.ground_truth.predicted_xy[0] @ obs.ego2world[:2, :2].T + obs.ego2world[:2, 3]
     s, l = frame.project(world)
-    assert np.allclose(tracks["s"][0, 1:], s, atol=1e-6) and np.allclose(tracks["l"][0, 1:], l, atol=1e-6)
+    same = np.allclose(tracks["s"][0, 1:], s, atol=1e-6) and np.allclose(tracks["l"][0, 1:], l, atol=1e-6)
+    return tracks, bool(same)
+
+
+def test_road_following_changes_nothing_on_a_straight_road():
+    route = make_straight().routes["straight"]
+    assert _straight_track(_oncoming_observation(route, 0.0, 80.0, 3.5, 10.0))[1]
 
 
 @pytest.mark.parametrize("s_actor", [60.0, 90.0, 120.0])
@@ -416,13 +421,9 @@ def test_a_standing_car_is_passed_with_just_the_margin_beside_it():
 def test_an_actor_going_straight_on_is_not_laid_along_the_routes_junction_turn():
     from worlds.layouts import make_junction
     route = make_junction().routes["right"]                    # turns right at s = 60 m
-    obs = _oncoming_observation(route, 20.0, 10.0, -3.5, -9.0)  # speed < 0: along the route
-    expert = ExpertPlanner()
-    frame = RouteFrame(obs.route)
-    tracks = expert._actor_tracks(obs, frame)
-    world = obs.ground_truth.predicted_xy[0] @ obs.ego2world[:2, :2].T + obs.ego2world[:2, 3]
-    s, l = frame.project(world)
-    assert np.allclose(tracks["s"][0, 1:], s, atol=1e-6) and np.allclose(tracks["l"][0, 1:], l, atol=1e-6)
+    obs = _oncoming_observation(route, 20.0, 10.0, -3.5, -9.0)   # speed < 0: along the route
+    tracks, straight = _straight_track(obs)
+    assert straight
     assert tracks["l"][0, -1] > 5.0        # beyond the turn its straight line lies left of the turned route
 
 
