@@ -71,7 +71,9 @@ def test_expert_cruises_on_an_empty_road_and_avoids_a_stopped_car():
     walls = [(35.0, lat, 0.8, 4.6, 1.9, 1.6, 0.0) for lat in (0.0, -3.5, 3.5)]
     stop = p.plan(_obs(speed=12.0, boxes=walls)).trajectory
     assert np.abs(stop[:, 1]).max() < 0.3
-    assert stop[-1, 0] < 30.0 and np.all(np.diff(stop[:, 0]) < 6.0 - 0.5)
+    # (jerk-limited where that is clear: slower every 0.5 s step, short of the cars)
+    steps = np.diff(np.r_[0.0, stop[:, 0]])
+    assert stop[-1, 0] < 30.0 and steps[0] < 6.0 and np.all(np.diff(steps) < 0) and steps[-1] < 2.0
 
 
 def test_unknown_planner_is_an_error():
