@@ -90,11 +90,24 @@ _NO_TORQUE = (0.0, 0.0, 0.0, 0.0)
 
 def ackermann(delta: float, p: VehicleParams) -> tuple[float, float]:
     """Left and right road-wheel angles, rad, for a bicycle-equivalent angle delta (rad)."""
-    t = math.tan(delta)
-    half = p.track / 2
-    left = math.atan(p.wheelbase * t / (p.wheelbase - half * t))
-    right = math.atan(p.wheelbase * t / (p.wheelbase + half * t))
-    return left, right
+    return _ackermann(math.tan(delta), p.wheelbase, p.track / 2)
+
+
+def _ackermann(t: float, wheelbase: float, half_track: float) -> tuple[float, float]:
+    """`ackermann` from tan(delta) and the car's wheelbase and half track, m."""
+    return (math.atan(wheelbase * t / (wheelbase - half_track * t)),
+            math.atan(wheelbase * t / (wheelbase + half_track * t)))
+
+
+def _yaw(w: float, x: float, y: float, z: float) -> float:
+    """Yaw, rad, of a body whose orientation is the unit quaternion (w, x, y, z)."""
+    return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
+
+def _world_yaw_rate(w: float, x: float, y: float, z: float, o0: float, o1: float, o2: float) -> float:
+    """rad/s about the world z axis from the body-frame angular velocity (o0, o1, o2): the
+    third row of the body rotation (quaternion w, x, y, z) times it."""
+    return 2 * (x * z - w * y) * o0 + 2 * (y * z + w * x) * o1 + (1 - 2 * (x * x + y * y)) * o2
 
 
 def bicycle_angle(left: float, right: float, p: VehicleParams) -> float:
@@ -245,9 +258,8 @@ class Car:
     # times per 2 ms step. The formulas and their evaluation order are the physics': keep them.
     def pose(self) -> tuple[float, float, float]:
         """Rear-axle x, y (m) and yaw (rad) in the world frame."""
-        w, x, y, z = self._quat_view.tolist()
         px, py = self._pos_view.tolist()
-        return px, py, math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+        return px, py, _yaw(*self._quat_view.tolist())
 
     def velocity_world(self) -> np.ndarray:
         """(2,) planar velocity of the rear-axle centre, m/s, world frame."""
@@ -256,9 +268,7 @@ class Car:
     def yaw_rate(self) -> float:
         """rad/s about the world z axis (the free joint's angular velocity is in the body
         frame: world z = third row of the body rotation times it)."""
-        w, x, y, z = self._quat_view.tolist()
-        o0, o1, o2 = self._omega_view.tolist()
-        return 2 * (x * z - w * y) * o0 + 2 * (y * z + w * x) * o1 + (1 - 2 * (x * x + y * y)) * o2
+        return _world_yaw_rate(*self._quat_view.tolist(), *self._omega_view.tolist())
 
     def steering(self) -> float:
         q = self._qpos
@@ -270,12 +280,11 @@ class Car:
 
     def state(self) -> VehicleState:
         # pose(), yaw_rate() and the body-frame velocity from one read of each view.
-        w, x, y, z = self._quat_view.tolist()
-        yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+        quat = self._quat_view.tolist()
+        yaw = _yaw(*quat)
         px, py = self._pos_view.tolist()
         vx_w, vy_w = self._vel_view.tolist()
-        o0, o1, o2 = self._omega_view.tolist()
-        yaw_rate = 2 * (x * z - w * y) * o0 + 2 * (y * z + w * x) * o1 + (1 - 2 * (x * x + y * y)) * o2
+        yaw_rate = _world_yaw_rate(*quat, *self._omega_view.tolist())
         c, s = math.cos(yaw), math.sin(yaw)
         return VehicleState(px, py, yaw, c * vx_w + s * vy_w, -s * vx_w + c * vy_w, yaw_rate,
                             float(self.ax_filtered), self.steering(), float(self.d.time))
@@ -318,8 +327,8 @@ class Car:
 
     def apply(self, actuation: Actuation, dt: float) -> None:
         """Turn a request into actuator commands for the next physics step of dt s.
-        Scalar math on purpose: this runs every 2 ms step. `ackermann`, `pose` and
-        `resistance` are inlined with their expressions unchanged (the same bits)."""
+        Scalar math on purpose: this runs every 2 ms step (the car's constants are read
+        from attributes set when it was bound, not from its params)."""
         step = self._constants_for(dt)[1]
         # Clamps as conditionals: min(max(x, lo), hi) returns the same (NaN and -0.0 included).
         ms = self._max_steer
@@ -327,22 +336,18 @@ class Car:
         req = -ms if req < -ms else (ms if req > ms else req)
         delta = req - self.steer_cmd
         self.steer_cmd += -step if delta < -step else (step if delta > step else delta)
-        t = math.tan(self.steer_cmd)
-        wb, half = self._wheelbase, self._half_track
         ctrl = self._ctrl
         i_left, i_right = self._ids_steer
-        ctrl[i_left] = math.atan(wb * t / (wb - half * t))
-        ctrl[i_right] = math.atan(wb * t / (wb + half * t))
+        ctrl[i_left], ctrl[i_right] = _ackermann(math.tan(self.steer_cmd), self._wheelbase, self._half_track)
 
         accel = float(actuation.acceleration)
         lo, hi = -self._max_brake, self._max_drive
         accel = lo if accel < lo else (hi if accel > hi else accel)
-        w, x, y, z = self._quat_view.tolist()
-        yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+        yaw = _yaw(*self._quat_view.tolist())
         c, s = math.cos(yaw), math.sin(yaw)
         vx, vy = self._vel_view.tolist()
         v_long = c * vx + s * vy
-        resist = self._roll_k * math.tanh(v_long / 0.5) + self._drag_k * v_long * abs(v_long)
+        resist = self.resistance(v_long)
         # Drag and rolling resistance act on the chassis as an external force (the plane has none).
         xfrc = self._xfrc
         xfrc[0] = -resist * c
@@ -373,10 +378,9 @@ class Car:
 
     def resistance(self, v_long: float) -> float:
         """Aerodynamic drag plus rolling resistance, N, opposing the motion (smooth at 0)."""
-        p = self.p
-        roll = p.rolling_coeff * p.mass * GRAVITY * math.tanh(v_long / 0.5)
-        drag = 0.5 * p.air_density * p.drag_area * v_long * abs(v_long)
-        return roll + drag
+        # _roll_k = (rolling_coeff * mass) * g and _drag_k = (0.5 * rho) * Cd A: the products
+        # in the order the formula evaluates them
+        return self._roll_k * math.tanh(v_long / 0.5) + self._drag_k * v_long * abs(v_long)
 
     def after_step(self, dt: float) -> None:
         """Update the filtered longitudinal acceleration (time constant 50 ms)."""
@@ -385,7 +389,6 @@ class Car:
         prev_x, prev_y = self._prev_v
         ax_w, ay_w = (vx - prev_x) / dt, (vy - prev_y) / dt
         self._prev_v = (vx, vy)
-        w, x, y, z = self._quat_view.tolist()
-        yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+        yaw = _yaw(*self._quat_view.tolist())
         a_long = math.cos(yaw) * ax_w + math.sin(yaw) * ay_w
         self.ax_filtered += alpha * (a_long - self.ax_filtered)
