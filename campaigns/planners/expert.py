@@ -177,7 +177,6 @@ class ExpertPlanner:
         # The last plan's time and its acceleration profile (on the cfg.dt grid): where a
         # new plan's speed tracking starts from.
         self._prev_accel: tuple[float, np.ndarray] | None = None
-        self._curvature: tuple[np.ndarray, np.ndarray] | None = None   # this plan's route, signed
         # Each actor's recent world states (t, x, y, yaw, speed), oldest first: the past its
         # manoeuvre is read from (privileged like its box: what it did so far, no script).
         self._history: dict[int, list[tuple[float, float, float, float, float]]] = {}
@@ -540,11 +539,13 @@ class ExpertPlanner:
             out[:, k + 1] = s
         return out
 
-    def _first_conflict(self, s_prof: np.ndarray, lpath, s0: float, tracks: dict[str, np.ndarray] | None
+    def _first_conflict(self, s_prof: np.ndarray, lpath, s0: float, tracks: dict[str, np.ndarray] | None,
+                        curvature: tuple[np.ndarray, np.ndarray] | None = None
                         ) -> tuple[np.ndarray, np.ndarray]:
         """Per profile (O,), the first time index of a footprint overlap with a likely track
         (tracks["likely"]), or -1; and the extra cost of the less likely tracks it overlaps
-        (the largest of their tracks["unlikely_cost"], 0 for none)."""
+        (the largest of their tracks["unlikely_cost"], 0 for none) or, given the route's
+        signed curvature (_route_curvature), of a tangent that meets a standing actor."""
         o, t1 = s_prof.shape
         if tracks is None:
             return np.full(o, -1), np.zeros(o)
@@ -578,13 +579,14 @@ class ExpertPlanner:
         first = np.where(hit.any(axis=1), hit.argmax(axis=1), -1)
         crossed = overlap.any(axis=2)                                         # (O, N)
         extra = (crossed * tracks["unlikely_cost"][None]).max(axis=1)         # (O,)
-        if self._curvature is not None:   # a cost, not a conflict: it must never stall the car
-            tangent = self._tangent_conflict(centre, v_ego, lpath, sa, la, interp["across"][None], gap_lon,
-                                             np.abs(interp["v_along"][None]) < 0.5)
+        if curvature is not None:   # a cost, not a conflict: it must never stall the car
+            tangent = self._tangent_conflict(curvature, centre, v_ego, lpath, sa, la, interp["across"][None],
+                                             gap_lon, np.abs(interp["v_along"][None]) < 0.5)
             extra = np.maximum(extra, c.tangent_cost * tangent[:, tracks["likely"]].any(axis=(1, 2)))
         return first, extra
 
-    def _tangent_conflict(self, centre, v_ego, lpath, sa, la, across, gap_lon, standing) -> np.ndarray:
+    def _tangent_conflict(self, curvature, centre, v_ego, lpath, sa, la, across, gap_lon, standing
+                          ) -> np.ndarray:
         """(O, N, T) bool: a standing actor ahead within ttc_horizon_s that the car's straight
         tangent would run into (an option that does costs tangent_cost). In route coordinates
         the tangent at the car's centre is l(d) = l + l' d - curvature d^2 / 2 at a distance d
@@ -593,7 +595,7 @@ class ExpertPlanner:
         the ego on at its velocity) fails a car that passes a stopped one with the lateral
         margin alone there; a careful driver passes wider or slower."""
         c = self.cfg
-        mid, kappa = self._curvature
+        mid, kappa = curvature                                             # the route's, signed
         k_ego = np.interp(centre, mid, kappa)[:, None, :]                   # (O, 1, T) 1/m
         l_ego = lpath(centre)[:, None, :]                                   # (O, 1, T) m
         slope = (lpath(centre + 0.5) - lpath(centre - 0.5))[:, None, :]     # (O, 1, T) dl/ds over 1 m
@@ -611,7 +613,7 @@ class ExpertPlanner:
             self._cruise = max(v0, 0.0)
         cruise = self._cruise
         frame = RouteFrame(observation.route)
-        self._curvature = _route_curvature(frame, signed=True)
+        curvature = _route_curvature(frame, signed=True)
         pos, yaw = ego_pose(observation)
         s0, l0 = (float(x) for x in frame.project(pos))
         dl0, ddl0 = self._previous_slope(frame, s0)
@@ -648,7 +650,7 @@ class ExpertPlanner:
                     pts = frame.position(ss, lpath(ss))
                     if self._too_close(pts, bounds, c.ego_width / 2 + c.boundary_clearance):
                         continue
-                first, unlikely_extra = self._first_conflict(s_prof, lpath, s0, tracks)
+                first, unlikely_extra = self._first_conflict(s_prof, lpath, s0, tracks, curvature)
                 free = np.flatnonzero(first < 0)
                 if free.size:   # the gentlest clear option, preferring one clear of every hypothesis
                     v_end = np.diff(s_prof[free, -2:], axis=1)[:, 0] / c.dt
