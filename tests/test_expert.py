@@ -210,6 +210,160 @@ def test_turning_at_a_kept_speed_is_a_lane_change_that_ends_in_the_lane_it_enter
     assert lane_change.min() == pytest.approx(0.0, abs=1e-9) and lane_change[-1] == pytest.approx(0.0)
 
 
+def _lane_change_ends(l_now: float, rate: float, past_l: float | None) -> float:
+    """Where _lane_changes predicts a car at l_now moving across the road at `rate` (m/s)
+    to end, on two lanes of 3.6 m per direction, given its offset past_l of 1.5 s ago."""
+    from bridgead.interface import RoadLanes
+    l = (l_now + rate * PLAN_DT * np.arange(T_MOT + 1))[None]              # (1, K)
+    past = None if past_l is None else np.array([past_l])
+    out = ExpertPlanner()._lane_changes(l, np.zeros_like(l), np.array([True]), 1,
+                                        RoadLanes(lanes=2, lane_width=3.6), past)
+    assert len(out) == 1
+    return float(out[0][1][-1])
+
+
+def test_a_car_drifting_a_little_past_the_ego_lanes_centre_is_settling_into_it():
+    """vfr-0012 (a validation draw, below): a bus drifting in from the oncoming lane comes to
+    rest 0.1-0.7 m past the ego lane's centre. Read 0.1 m past it as going on into the next
+    lane, it was predicted into the outer lane the expert had moved to, which then turned
+    back across the bus's path into it."""
+    assert _lane_change_ends(-0.1, -1.6, past_l=2.3) == pytest.approx(0.0)      # crossed it: settles
+    assert _lane_change_ends(-0.1, -1.6, past_l=None) == pytest.approx(-3.6)    # no past: the next one
+    assert _lane_change_ends(-1.0, -1.6, past_l=1.4) == pytest.approx(-3.6)     # well past it: going on
+
+
+def test_the_lane_a_car_leaves_is_not_the_one_it_settles_into():
+    """A car drawn 0.15 m left of its lane's centre pulls out to the right: the centre it
+    passes on its way out is where it came from (val-0020: read as settling there, the
+    expert saw the overtaker half a second late, and its swerve failed comfort)."""
+    assert _lane_change_ends(3.2, -1.6, past_l=3.75) == pytest.approx(0.0)
+
+
+def test_an_actor_through_the_junction_the_route_turns_off_at_follows_the_road():
+    """vfr-0003 (a validation draw): a truck through the junction the ego turns off at,
+    drifting into the ego's lane on its approach road. The turn is behind the truck, so the
+    road ahead of it is the ego's: read on its straight line, it was predicted to cross the
+    ego's lane and leave it, and the expert stopped in its path."""
+    from worlds.layouts import make_junction
+    route = make_junction().routes["right"]                    # turns right at s = 60 m
+    frame = RouteFrame(route_ahead(route, 0.0))
+    s_past_turn = 45.0 - 5.0 * PLAN_DT * np.arange(T_MOT + 1)   # oncoming at 5 m/s from s = 45 m
+    s_into_turn = 20.0 + 9.0 * PLAN_DT * np.arange(T_MOT + 1)   # along the route towards the turn
+    follows = ExpertPlanner()._no_turn_within(frame, np.stack([s_past_turn, s_into_turn]))
+    assert list(follows) == [True, False]
+
+
+S_BEND_DRIFT_IN = """\
+name: val-frontal
+seed: 1400000
+runs_per_scenario: 1
+duration_s: 9
+planner: {name: expert}
+controller: {name: mpc}
+scenarios:
+  - id: vfr-0012-frontal-drift_in-s_bend
+    type: frontal
+    world: {layout: s_bend, radius_m: 147.0, direction: left, lanes: 2, lane_width_m: 3.6,
+            length_m: 410.9070600388498}
+    ego: {speed_mps: 10.528}
+    actors:
+      - kind: bus
+        target: true
+        waypoints: [[0.0, 104.894, 3.6], [2.02, 95.104, 3.6], [4.513, 83.701, -0.385],
+                    [32.0, -49.482, -0.385]]
+        jitter: {s_m: 5.0, l_m: 0.3}
+"""
+
+
+def test_closed_loop_a_bus_drifting_into_the_ego_lane_is_passed_on_the_outer_lane(tmp_path):
+    path = tmp_path / "c.yaml"
+    path.write_text(S_BEND_DRIFT_IN)
+    campaign = parse_campaign(path.read_text(), str(path))
+    row = execute_run(campaign, plan_jobs(campaign)[0], RunOptions(keep_trajectory=False))
+    assert row["status"] == "ok", row["error"]
+    assert not row["collided"] and not row["offroad"] and row["oncoming_time_s"] == 0.0
+
+
+STRAIGHT_TRUCK_DRIFT_IN = """\
+name: val-frontal
+seed: 1400000
+runs_per_scenario: 1
+duration_s: 9
+planner: {name: expert}
+controller: {name: mpc}
+scenarios:
+  - id: vfr-0054-frontal-drift_in-straight
+    type: frontal
+    world: {layout: straight, lanes: 1, lane_width_m: 3.15, length_m: 300.0}
+    ego: {speed_mps: 14.026}
+    actors:
+      - kind: truck
+        target: true
+        waypoints: [[0.0, 149.882, 3.15], [2.656, 126.744, 3.15], [5.349, 103.446, 0.307],
+                    [28.067, -94.5, 0.307]]
+        jitter: {s_m: 5.0, l_m: 0.3}
+"""
+
+
+def test_closed_loop_a_pass_short_of_the_margin_beats_braking_into_the_truck(tmp_path):
+    """vfr-0054 (a validation draw): on a one-lane road a truck drifts into the ego's lane,
+    and the ego takes the lane it left. Passing it there keeps 0.48 m where 0.5 m is asked:
+    read as a collision like any other, the fallback steered back across the truck's path."""
+    path = tmp_path / "c.yaml"
+    path.write_text(STRAIGHT_TRUCK_DRIFT_IN)
+    campaign = parse_campaign(path.read_text(), str(path))
+    row = execute_run(campaign, plan_jobs(campaign)[0], RunOptions(keep_trajectory=False))
+    assert row["status"] == "ok", row["error"]
+    assert not row["collided"] and not row["offroad"]
+
+
+def test_a_way_back_leaves_the_oncoming_lane_smoothly_once_past():
+    from campaigns.planners.expert import _lateral_path, _quintic
+    s = np.linspace(0.0, 120.0, 1201)
+    out = _lateral_path(s, 0.0, 0.0, 0.0, 3.5, 30.0, 0.0, back=(50.0, 0.0, 25.0))
+    np.testing.assert_allclose(out[s <= 50.0], _quintic(s[s <= 50.0], 0.0, 0.0, 0.0, 3.5, 30.0))
+    assert out[(s >= 30.0) & (s <= 50.0)] == pytest.approx(3.5)          # holds the lane it passes in
+    assert out[s >= 75.0] == pytest.approx(0.0)                            # back in its own lane
+    assert np.abs(np.diff(out, 2)).max() < 1e-3                            # no kink where it turns back
+
+
+ONE_LANE_PASS_BEFORE_THE_BUS = """\
+name: val-frontal
+seed: 1400000
+runs_per_scenario: 1
+duration_s: 9
+planner: {name: expert}
+controller: {name: mpc}
+scenarios:
+  - id: vfr-0042-frontal-in_lane-straight
+    type: frontal
+    world: {layout: straight, lanes: 1, lane_width_m: 3.35, length_m: 300.0}
+    ego: {speed_mps: 9.861}
+    actors:
+      - kind: car
+        target: true
+        waypoints: [[0.0, 72.407, -0.212], [19.704, -94.499, -0.212]]
+        jitter: {s_m: 5.0, l_m: 0.3}
+      - kind: bus
+        waypoints: [[0.0, 121.539, 3.35], [20.633, -99.499, 3.35]]
+      - kind: motorcycle
+        waypoints: [[0.0, 266.387, 3.35], [32.0, -76.425, 3.35]]
+"""
+
+
+def test_closed_loop_a_pass_through_the_oncoming_lane_returns_before_the_bus(tmp_path):
+    """vfr-0042 (a validation draw): on a one-lane road a car comes at the ego in its lane, a
+    bus 50 m behind it in the oncoming lane. Held to the end of the 6 s horizon, every pass
+    through the oncoming lane met the bus: the expert stopped on the centre line, where the
+    car hit it. A pass that comes back once past the car is clear."""
+    path = tmp_path / "c.yaml"
+    path.write_text(ONE_LANE_PASS_BEFORE_THE_BUS)
+    campaign = parse_campaign(path.read_text(), str(path))
+    row = execute_run(campaign, plan_jobs(campaign)[0], RunOptions(keep_trajectory=False))
+    assert row["status"] == "ok", row["error"]
+    assert not row["collided"] and not row["offroad"]
+
+
 def test_a_car_keeping_its_lane_has_no_lane_change_row():
     expert = ExpertPlanner()
     obs = _turning_car_observation(0.0, yaw_rate=0.0, accel=0.0, v0=11.0)
@@ -380,7 +534,7 @@ def test_a_replanned_lateral_profile_keeps_the_previous_plans_slope_and_curvatur
     route = make_straight().routes["straight"]
     frame = RouteFrame(route_ahead(route, 0.0))
     expert = ExpertPlanner()
-    expert._prev_lateral = (np.array([0.0, 0.0]), 0.0, 0.0, -3.5, 40.0, 0.0)   # a change to -3.5 over 40 m
+    expert._prev_lateral = (np.array([0.0, 0.0]), 0.0, 0.0, -3.5, 40.0, 0.0, None)   # to -3.5 over 40 m
     s_anchor = float(frame.project(np.array([0.0, 0.0]))[0])
     s_now = s_anchor + 12.0
     slope, curvature = expert._previous_slope(frame, s_now)
@@ -392,6 +546,12 @@ def test_a_replanned_lateral_profile_keeps_the_previous_plans_slope_and_curvatur
     # A new profile from here (another target) starts with the same slope and curvature.
     new = _quintic(np.array([s_now, s_now + h, s_now + 2 * h]), s_now, old[1], slope, 0.0, 30.0, curvature)
     assert (new[2] - 2 * new[1] + new[0]) / h**2 == pytest.approx(curvature, rel=0.02)
+    # On a way back (to 0 over 30 m from 50 m past the anchor) it is the way back's slope.
+    expert._prev_lateral = (np.array([0.0, 0.0]), 0.0, 0.0, 3.5, 40.0, 0.0, (50.0, 0.0, 30.0))
+    slope, _ = expert._previous_slope(frame, s_anchor + 65.0)
+    at = np.array([s_anchor + 65.0 - h, s_anchor + 65.0 + h])
+    back = _quintic(at, s_anchor + 50.0, 3.5, 0.0, 0.0, 30.0)
+    assert slope == pytest.approx((back[1] - back[0]) / (2 * h), abs=1e-3) and slope < -0.05
 
 
 def test_a_standing_car_is_passed_with_just_the_margin_beside_it():

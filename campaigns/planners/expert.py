@@ -17,12 +17,15 @@ runner). Each call:
    neighbouring lane (a lane width either side), or just far enough beside a standing
    actor, with a quintic lateral profile l(s) (from the previous plan's offset, slope and
    curvature) over a comfortable or an evasive length; paths that leave the road (road boundaries of the
-   ground-truth map) are dropped;
+   ground-truth map) are dropped; a path beyond the centre line also comes with ways back
+   to the own lane (after holding the oncoming lane 0-20 m), where it is the best so far
+   or nothing is clear;
 3. for each path, picks the gentlest longitudinal profile (track the cruise speed, else
    constant decelerations up to the braking limit, or slowing at a limited jerk to a lower
    speed that it then keeps, to let a road user cross) whose footprint keeps clear of every
    actor's predicted footprint over the horizon (an s-t occupancy check), the likely tracks
-   a must, the less likely ones at a cost;
+   a must, the less likely ones at a cost; where none keeps the lateral margin, one that
+   keeps a tight margin beside actors that show no manoeuvre, at a high cost;
 4. chooses the cheapest path (braking hard, stopping, speed given up, leaving the own
    lane, time beyond the centre line, evasive length and switching target cost), with
    hysteresis so that it commits to a manoeuvre;
@@ -55,6 +58,15 @@ class ExpertConfig:
     ego_width: float = 1.85          # m
     rear_overhang: float = 0.85      # m, rear axle to rear bumper
     lat_margin: float = 0.5          # m, kept beside actors
+    # Where no path keeps lat_margin, one that keeps this much beside actors that show no
+    # manoeuvre is no collision: passing a truck 0.3 m closer than planned beats braking
+    # into it (a fallback that read a margin short by 2 cm as a crash steered the ego back
+    # across the truck's path).
+    tight_lat_margin: float = 0.15   # m
+    tight_cost: float = 20.0         # m/s^2 of braking, for a pass that keeps only that
+    # m, how far a pass beyond the centre line holds its lane before the way back begins
+    # (after reaching it; the way back over a comfortable or an evasive length)
+    return_holds_m: tuple[float, ...] = (0.0, 10.0, 20.0)
     # A standing actor ahead within ttc_horizon_s is passed with tangent_margin beside the
     # car's straight tangent (see _tangent_conflict; nuPlan's time-to-collision horizon, as
     # campaigns.metrics.TTC_THRESHOLD_S).
@@ -106,6 +118,9 @@ class ExpertConfig:
     max_turn_to_road: float = float(np.pi / 2)   # rad, a turn ends across the road (into a crossing arm)
     max_speed_gain: float = 3.0       # m/s, an accelerating actor is extrapolated at most this much faster
     lane_change_lat_speed: float = 0.25   # m/s across the road: an actor heading along it changes lanes
+    # A lane-changing actor that crossed a lane's centre within manoeuvre_window_s and is
+    # still within this fraction of a lane width past it is settling into that lane.
+    lane_settle_fraction: float = 0.15
     # A manoeuvring actor's straight line (its velocity kept) is the less likely way it goes
     # on: an option that crosses only that is taken when clear of the likely ones, at this
     # extra cost (m/s^2 of braking; a stop costs stop_cost + the deceleration).
@@ -147,6 +162,18 @@ def _quintic(s: np.ndarray, s0: float, l0: float, dl0: float, lt: float, length:
     return out
 
 
+def _lateral_path(s: np.ndarray, s0: float, l0: float, dl0: float, lt: float, length: float,
+                  ddl0: float = 0.0, back: tuple[float, float, float] | None = None) -> np.ndarray:
+    """Lateral offset l(s) (m) of a path to lt (_quintic) and, given back = (station s_b,
+    l_b, length L_b) with s_b at or beyond s0 + length, back to l_b over L_b from s_b: a
+    pass through the oncoming lane that returns to the own lane once past."""
+    out = _quintic(s, s0, l0, dl0, lt, length, ddl0)
+    if back is None:
+        return out
+    s_b, l_b, length_b = back
+    return np.where(np.asarray(s) >= s_b, _quintic(s, s_b, lt, 0.0, l_b, length_b), out)
+
+
 def _route_curvature(frame: RouteFrame, signed: bool = False) -> tuple[np.ndarray, np.ndarray] | None:
     """|Curvature| (1/m; signed: left positive) of the route at its segment midpoints
     (stations, m), smoothed over three segments; None for a route of fewer than three segments."""
@@ -173,6 +200,8 @@ class ExpertPlanner:
         self._target_l = 0.0
         # The last plan's lateral profile: (anchor world xy (2,), l0, dl0, target l, length, ddl0).
         self._prev_lateral: tuple | None = None
+        # Where the chosen way back to the own lane starts: (world xy (2,), its target l).
+        self._return_start: tuple[np.ndarray, float] | None = None
         self.last_choice: dict | None = None   # for logging and tests
         # The last plan's time and its acceleration profile (on the cfg.dt grid): where a
         # new plan's speed tracking starts from.
@@ -317,7 +346,8 @@ class ExpertPlanner:
         for r in np.flatnonzero(follows):
             s[r], l[r] = self._along_road(frame, xy[r], float(s[r, 0]), float(l[r, 0]))
             dpsi[r] = dpsi[r, 0] + (psi[r] - psi[r, 0])                    # its turn, relative to the road
-        lane_change = self._lane_changes(l, dpsi, follows, len(boxes), lanes)
+        past_l = self._past_l(gt.ids, frame, l[:, 0])
+        lane_change = self._lane_changes(l, dpsi, follows, len(boxes), lanes, past_l)
         if lane_change:
             rows = [r for r, _ in lane_change]
             s = np.concatenate([s, s[rows]])
@@ -333,25 +363,49 @@ class ExpertPlanner:
         along = np.abs(half_l * np.cos(dpsi)) + np.abs(half_w * np.sin(dpsi))
         across = np.abs(half_l * np.sin(dpsi)) + np.abs(half_w * np.cos(dpsi))
         v_along = np.gradient(s, PLAN_DT, axis=1)
+        steady = np.bincount(actor, minlength=len(boxes))[actor] == 1     # one track: no manoeuvre seen
         return {"s": s, "l": l, "along": along, "across": across, "v_along": v_along, "actor": actor,
-                "likely": likely, "unlikely_cost": unlikely_cost}
+                "likely": likely, "unlikely_cost": unlikely_cost, "steady": steady}
+
+    def _past_l(self, ids, frame: RouteFrame, l_now: np.ndarray) -> np.ndarray:
+        """(N,) each actor's lateral offset (m) at its oldest remembered state (up to
+        manoeuvre_window_s ago; l_now where there is none)."""
+        out = np.array(l_now[:len(ids)], dtype=float)
+        for n, actor_id in enumerate(np.asarray(ids).tolist()):
+            h = self._history.get(int(actor_id), [])
+            if len(h) > 1:
+                out[n] = float(frame.project(np.array(h[0][1:3]))[1])
+        return out
 
     def _lane_changes(self, l: np.ndarray, dpsi: np.ndarray, follows: np.ndarray, n_actors: int,
-                      lanes: RoadLanes) -> list[tuple[int, np.ndarray]]:
+                      lanes: RoadLanes, past_l: np.ndarray | None = None) -> list[tuple[int, np.ndarray]]:
         """(row, l (K,)) for each actor following the road that moves across it at
         lane_change_lat_speed or more (rows 0..n_actors-1, their velocity kept): the same
-        track with its lateral motion ending at the centre of the lane it moves into. A car
-        veering across a lane is changing lanes, and ends in a lane: the straight line of its
+        track with its lateral motion ending at the centre of the lane it moves into: the
+        next centre ahead of it, or one it crossed since past_l (N,) (other than the centre
+        of the lane it was clearly in then) and is still settling past. A car veering
+        across a lane is changing lanes, and ends in a lane: the straight line of its
         velocity kept, across every lane, becomes the less likely track (an overtaking car
         coming back into the ego's lane was predicted to go on into the ego's escape lane,
-        and the expert stopped where the car then hit it)."""
+        and the expert stopped where the car then hit it; a car drifting into the ego's
+        lane, a little past its centre, was predicted to go on into the lane the ego had
+        moved to)."""
         centres = np.array(sorted((*lanes.own_lanes_l, *lanes.oncoming_lanes_l)))
+        settle = self.cfg.lane_settle_fraction * lanes.lane_width
         out = []
         for r in np.flatnonzero(follows[:n_actors]):
             rate = (l[r, 1] - l[r, 0]) / PLAN_DT                           # m/s across the road
             if abs(rate) < self.cfg.lane_change_lat_speed:
                 continue
             ahead = centres[centres > l[r, 0] - 0.05] if rate > 0 else centres[centres < l[r, 0] + 0.05]
+            if past_l is not None:
+                lo, hi = sorted((float(past_l[r]), float(l[r, 0])))
+                # The centre of the lane it was in then (within a quarter lane of it), if any.
+                left = centres[np.abs(centres - past_l[r]) < lanes.lane_width / 4]
+                crossed = centres[(centres > lo) & (centres < hi) & (np.abs(centres - l[r, 0]) < settle)
+                                  & ~np.isin(centres, left)]
+                if crossed.size:
+                    ahead = crossed
             if not ahead.size:   # beyond the outermost lane: leaving the road, nothing to end in
                 continue
             end = float(ahead.min() if rate > 0 else ahead.max())
@@ -390,10 +444,14 @@ class ExpertPlanner:
 
     def _no_turn_within(self, frame: RouteFrame, s: np.ndarray) -> np.ndarray:
         """(R,) bool: the route has no junction turn (curvature above 1 / junction_turn_radius)
-        within a track's stations s (R, K), 10 m either side. Where the route turns off at a
-        junction, the road an actor is on goes on straight: laid along the route's turn, a
-        bus going straight on in the lane beside the ego was read as turning with it, and
-        the ego cut across its path."""
+        within a track's stations s (R, K) and 10 m beyond them in its direction of travel.
+        Where the route turns off at a junction ahead of an actor, the road it is on goes on
+        straight: laid along the route's turn, a bus going straight on in the lane beside
+        the ego was read as turning with it, and the ego cut across its path. A turn behind
+        the actor is a junction it has come through: the road ahead of it is the ego's (a
+        truck through the junction the ego turns off at, drifting into the ego's lane and
+        read on its straight line, was predicted to cross the lane and leave it, and the
+        ego stopped in its path)."""
         curvature = _route_curvature(frame)
         if curvature is None:
             return np.ones(len(s), dtype=bool)
@@ -401,7 +459,9 @@ class ExpertPlanner:
         turns = mid[kappa > 1.0 / self.cfg.junction_turn_radius]
         if not turns.size:
             return np.ones(len(s), dtype=bool)
-        lo, hi = s.min(axis=1) - 10.0, s.max(axis=1) + 10.0
+        forward = s[:, -1] >= s[:, 0]
+        lo = np.where(forward, s.min(axis=1), s.min(axis=1) - 10.0)
+        hi = np.where(forward, s.max(axis=1) + 10.0, s.max(axis=1))
         return ~((turns[None, :] >= lo[:, None]) & (turns[None, :] <= hi[:, None])).any(axis=1)
 
     @staticmethod
@@ -540,12 +600,15 @@ class ExpertPlanner:
         return out
 
     def _first_conflict(self, s_prof: np.ndarray, lpath, s0: float, tracks: dict[str, np.ndarray] | None,
-                        curvature: tuple[np.ndarray, np.ndarray] | None = None
-                        ) -> tuple[np.ndarray, np.ndarray]:
+                        curvature: tuple[np.ndarray, np.ndarray] | None = None,
+                        lat_margin: float | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Per profile (O,), the first time index of a footprint overlap with a likely track
         (tracks["likely"]), or -1; and the extra cost of the less likely tracks it overlaps
         (the largest of their tracks["unlikely_cost"], 0 for none) or, given the route's
-        signed curvature (_route_curvature), of a tangent that meets a standing actor."""
+        signed curvature (_route_curvature), of a tangent that meets a standing actor. The
+        footprint keeps lat_margin beside the actors that show no manoeuvre (tracks["steady"];
+        default: the config's lat_margin beside every actor): how a manoeuvring one goes on
+        is less certain."""
         o, t1 = s_prof.shape
         if tracks is None:
             return np.full(o, -1), np.zeros(o)
@@ -567,7 +630,9 @@ class ExpertPlanner:
         gap_lat = np.abs(la - lpath(s_near)) - c.ego_width / 2 - interp["across"][None]
         # Passing: keep a lateral margin while beside or close. Following: an actor in the
         # ego's path ahead needs a distance that grows with the closing speed.
-        passing = (gap_lon < c.lon_margin) & (gap_lat < c.lat_margin)
+        margin = c.lat_margin if lat_margin is None else \
+            np.where(tracks["steady"], lat_margin, c.lat_margin)[None, :, None]
+        passing = (gap_lon < c.lon_margin) & (gap_lat < margin)
         following = ahead & (gap_lat < 0.2) & (gap_lon < c.follow_margin + c.headway_s * closing)
         overlap = passing | following
         # Standing still in the path of an oncoming actor is no refuge, however far beyond
@@ -617,6 +682,8 @@ class ExpertPlanner:
         pos, yaw = ego_pose(observation)
         s0, l0 = (float(x) for x in frame.project(pos))
         dl0, ddl0 = self._previous_slope(frame, s0)
+        if self._return_start is not None and frame.project(self._return_start[0])[0] <= s0:
+            self._target_l = self._return_start[1]   # the way back has begun: it is the target now
         self._remember(observation)
         tracks = self._actor_tracks(observation, frame)
         bounds = self._boundaries(observation)
@@ -624,9 +691,56 @@ class ExpertPlanner:
         s_prof = self._profiles(v0, cruise, self._speed_limit(frame, s0, cruise), s0, a0)   # (O, T+1)
         v_ref = max(v0, cruise, 3.0)
         option_costs = self._options(v0, a0)[3]
+        lanes = road_lanes(observation)
+
+        def candidate(lt: float, length: float, evasive: bool,
+                      back: tuple[float, float, float] | None = None):
+            """(cost, lt, length, option, lpath, back) of the lateral path to lt over length
+            (and back, given (station, l, length) of a way back), None where it leaves the road."""
+            def lpath(s):
+                return _lateral_path(s, s0, l0, dl0, lt, length, ddl0, back)
+            if bounds is not None:
+                ss = s0 + np.linspace(0.0, max(s_prof[0, -1], length) + c.ego_length, 40)
+                pts = frame.position(ss, lpath(ss))
+                if self._too_close(pts, bounds, c.ego_width / 2 + c.boundary_clearance):
+                    return None
+            first, unlikely_extra = self._first_conflict(s_prof, lpath, s0, tracks, curvature)
+            free = np.flatnonzero(first < 0)
+            tight = 0.0
+            if not free.size:   # no option keeps the margin: one that keeps a tight one
+                first_t, extra_t = self._first_conflict(s_prof, lpath, s0, tracks, curvature,
+                                                        lat_margin=c.tight_lat_margin)
+                if (first_t < 0).any():
+                    first, unlikely_extra, tight = first_t, extra_t, c.tight_cost
+                    free = np.flatnonzero(first < 0)
+            if free.size:   # the gentlest clear option, preferring one clear of every hypothesis
+                v_end = np.diff(s_prof[free, -2:], axis=1)[:, 0] / c.dt
+                costs = option_costs[free] + c.stop_cost * ((free > 0) & (v_end < 0.5)) \
+                    + unlikely_extra[free]
+                opt = int(free[np.argmin(costs)])
+                cost = float(costs.min()) + tight
+            else:   # nothing is clear: brake as hard as possible on the latest-conflict path,
+                # less hard while also steering (the tyres' friction circle)
+                opt = len(c.decels) if abs(lt - l0) < 0.5 else 1 + c.decels.index(c.steer_brake_decel)
+                cost = c.collision_cost - first.max() * c.dt
+            cost += c.off_lane_cost * abs(lt) / lanes.lane_width
+            if lt > lanes.centre_line_l:
+                cost += c.oncoming_lane_cost
+            # Time with the car's centre beyond the centre line over the horizon, on the
+            # option's own speed profile (the driving-direction compliance counts it).
+            over = lpath(s0 + s_prof[opt]) > lanes.centre_line_l
+            cost += c.oncoming_time_cost * c.dt * float(np.count_nonzero(over))
+            if evasive:
+                cost += c.evasive_cost
+            if abs(lt - self._target_l) > 0.1:
+                cost += c.switch_cost
+                # Turning back across the lane mid-manoeuvre, to the other side of where the
+                # car is, throws away the room it has won (and the flip-flop cost crashes).
+                if (lt - l0) * (self._target_l - l0) < 0 and abs(self._target_l - l0) > 0.5:
+                    cost += c.reversal_cost
+            return cost, lt, length, opt, lpath, back, evasive
 
         candidates = []
-        lanes = road_lanes(observation)
         offsets = c.lane_offsets if c.lane_offsets is not None else lane_targets(lanes, c.kerb_side_offset)
         targets = [self._target_l] + [o for o in offsets if abs(o - self._target_l) > 0.1]
         targets += [o for o in self._passing_offsets(tracks, s0, offsets)
@@ -642,54 +756,39 @@ class ExpertPlanner:
                 # would overshoot the target lane (Hermite quintic), so shorten it.
                 if dl0 * (lt - l0) > 1e-6:
                     length = float(np.clip(2.5 * abs(lt - l0) / abs(dl0), c.min_change_m, length))
-
-                def lpath(s, lt=lt, length=length):
-                    return _quintic(s, s0, l0, dl0, lt, length, ddl0)
-                if bounds is not None:
-                    ss = s0 + np.linspace(0.0, max(s_prof[0, -1], length) + c.ego_length, 40)
-                    pts = frame.position(ss, lpath(ss))
-                    if self._too_close(pts, bounds, c.ego_width / 2 + c.boundary_clearance):
-                        continue
-                first, unlikely_extra = self._first_conflict(s_prof, lpath, s0, tracks, curvature)
-                free = np.flatnonzero(first < 0)
-                if free.size:   # the gentlest clear option, preferring one clear of every hypothesis
-                    v_end = np.diff(s_prof[free, -2:], axis=1)[:, 0] / c.dt
-                    costs = option_costs[free] + c.stop_cost * ((free > 0) & (v_end < 0.5)) \
-                        + unlikely_extra[free]
-                    opt = int(free[np.argmin(costs)])
-                    cost = float(costs.min())
-                else:   # nothing is clear: brake as hard as possible on the latest-conflict path,
-                    # less hard while also steering (the tyres' friction circle)
-                    opt = len(c.decels) if abs(lt - l0) < 0.5 else 1 + c.decels.index(c.steer_brake_decel)
-                    cost = c.collision_cost - first.max() * c.dt
-                cost += c.off_lane_cost * abs(lt) / lanes.lane_width
-                if lt > lanes.centre_line_l:
-                    cost += c.oncoming_lane_cost
-                # Time with the car's centre beyond the centre line over the horizon, on the
-                # option's own speed profile (the driving-direction compliance counts it).
-                over = lpath(s0 + s_prof[opt]) > lanes.centre_line_l
-                cost += c.oncoming_time_cost * c.dt * float(np.count_nonzero(over))
-                if evasive:
-                    cost += c.evasive_cost
-                if abs(lt - self._target_l) > 0.1:
-                    cost += c.switch_cost
-                    # Turning back across the lane mid-manoeuvre, to the other side of where the
-                    # car is, throws away the room it has won (and the flip-flop cost crashes).
-                    if (lt - l0) * (self._target_l - l0) < 0 and abs(self._target_l - l0) > 0.5:
-                        cost += c.reversal_cost
-                candidates.append((cost, lt, length, opt, lpath))
+                candidates.append(candidate(lt, length, evasive))
+        candidates = [x for x in candidates if x is not None]
+        # Beyond the centre line, a way back to the own lane once past the threat (what a
+        # driver overtaking does): evaluated where the best path so far crosses the line or
+        # none is clear, so that plans without such a detour are not slowed.
+        best = min(candidates, key=lambda x: x[0]) if candidates else None
+        if best is not None and (best[1] > lanes.centre_line_l or best[0] >= c.collision_cost / 2):
+            for _, lt, length, _, _, _, evasive in list(candidates):
+                if lt <= lanes.centre_line_l:
+                    continue
+                for hold in c.return_holds_m:
+                    if length + hold >= s_prof[:, -1].max() + c.ego_length:   # begins beyond every
+                        break                                                  # footprint: the same path
+                    for back_len in (max(c.min_change_m, v_ref * c.comfort_change_s),
+                                     max(c.min_change_m, v_ref * c.evasive_change_s)):
+                        way_back = candidate(lt, length, evasive, (s0 + length + hold, 0.0, back_len))
+                        if way_back is not None:
+                            candidates.append(way_back)
         if not candidates:   # every path leaves the road (should not happen): stay and brake
             keep_len = max(c.min_change_m, v_ref * c.comfort_change_s)
 
             def lpath(s):
                 return _quintic(s, s0, l0, dl0, self._target_l, keep_len, ddl0)
-            candidates.append((c.collision_cost, self._target_l, 0.0, len(c.decels), lpath))
-        cost, lt, length, opt, lpath = min(candidates, key=lambda x: x[0])
-        self._prev_lateral = (pos.copy(), l0, dl0, lt, max(length, 1.0), ddl0)
+            candidates.append((c.collision_cost, self._target_l, 0.0, len(c.decels), lpath, None, False))
+        cost, lt, length, opt, lpath, back, _ = min(candidates, key=lambda x: x[0])
+        back_rel = None if back is None else (back[0] - s0, back[1], back[2])
+        self._prev_lateral = (pos.copy(), l0, dl0, lt, max(length, 1.0), ddl0, back_rel)
+        self._return_start = None if back is None else (frame.position(back[0], lt), back[1])
         self._target_l = lt
         acc = np.gradient(np.gradient(s_prof[opt], c.dt), c.dt)
         self._prev_accel = (float(observation.timestamp), acc)
-        self.last_choice = {"target_l": lt, "length": length, "option": opt, "cost": cost}
+        self.last_choice = {"target_l": lt, "length": length, "option": opt, "cost": cost, "back": back_rel,
+                            "candidates": [(x[0], x[1], x[2], x[3], x[5]) for x in candidates]}
 
         times = np.arange(s_prof.shape[1]) * c.dt
         s_wp = s0 + np.interp(PLAN_TIMES, times, s_prof[opt])                # (T_PLAN,)
@@ -711,10 +810,13 @@ class ExpertPlanner:
         outwards in bends."""
         if self._prev_lateral is None:
             return 0.0, 0.0
-        anchor, l0, dl0, lt, length, ddl0 = self._prev_lateral
+        anchor, l0, dl0, lt, length, ddl0, back = self._prev_lateral
         s_anchor = float(frame.project(anchor)[0])
+        if back is not None:
+            back = (s_anchor + back[0], back[1], back[2])
         h = 0.25
-        l_m, l_c, l_p = _quintic(np.array([s0 - h, s0, s0 + h]), s_anchor, l0, dl0, lt, length, ddl0)
+        l_m, l_c, l_p = _lateral_path(np.array([s0 - h, s0, s0 + h]), s_anchor, l0, dl0, lt, length, ddl0,
+                                      back)
         slope = float(np.clip((l_p - l_m) / (2 * h), -0.3, 0.3))
         curvature = float(np.clip((l_p - 2 * l_c + l_m) / h**2, -0.05, 0.05))
         return slope, curvature
