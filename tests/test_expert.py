@@ -210,6 +210,16 @@ def test_turning_at_a_kept_speed_is_a_lane_change_that_ends_in_the_lane_it_enter
     assert lane_change.min() == pytest.approx(0.0, abs=1e-9) and lane_change[-1] == pytest.approx(0.0)
 
 
+def _first_run(tmp_path, campaign_text: str) -> dict:
+    """The row of run 0 of the campaign file's first scenario, checked to have run."""
+    path = tmp_path / "c.yaml"
+    path.write_text(campaign_text)
+    campaign = parse_campaign(path.read_text(), str(path))
+    row = execute_run(campaign, plan_jobs(campaign)[0], RunOptions(keep_trajectory=False))
+    assert row["status"] == "ok", row["error"]
+    return row
+
+
 def _lane_change_ends(l_now: float, rate: float, past_l: float | None) -> float:
     """Where _lane_changes predicts a car at l_now moving across the road at `rate` (m/s)
     to end, on two lanes of 3.6 m per direction, given its offset past_l of 1.5 s ago."""
@@ -276,11 +286,7 @@ scenarios:
 
 
 def test_closed_loop_a_bus_drifting_into_the_ego_lane_is_passed_on_the_outer_lane(tmp_path):
-    path = tmp_path / "c.yaml"
-    path.write_text(S_BEND_DRIFT_IN)
-    campaign = parse_campaign(path.read_text(), str(path))
-    row = execute_run(campaign, plan_jobs(campaign)[0], RunOptions(keep_trajectory=False))
-    assert row["status"] == "ok", row["error"]
+    row = _first_run(tmp_path, S_BEND_DRIFT_IN)
     assert not row["collided"] and not row["offroad"] and row["oncoming_time_s"] == 0.0
 
 
@@ -309,11 +315,7 @@ def test_closed_loop_a_pass_short_of_the_margin_beats_braking_into_the_truck(tmp
     """vfr-0054 (a validation draw): on a one-lane road a truck drifts into the ego's lane,
     and the ego takes the lane it left. Passing it there keeps 0.48 m where 0.5 m is asked:
     read as a collision like any other, the fallback steered back across the truck's path."""
-    path = tmp_path / "c.yaml"
-    path.write_text(STRAIGHT_TRUCK_DRIFT_IN)
-    campaign = parse_campaign(path.read_text(), str(path))
-    row = execute_run(campaign, plan_jobs(campaign)[0], RunOptions(keep_trajectory=False))
-    assert row["status"] == "ok", row["error"]
+    row = _first_run(tmp_path, STRAIGHT_TRUCK_DRIFT_IN)
     assert not row["collided"] and not row["offroad"]
 
 
@@ -356,11 +358,7 @@ def test_closed_loop_a_pass_through_the_oncoming_lane_returns_before_the_bus(tmp
     bus 50 m behind it in the oncoming lane. Held to the end of the 6 s horizon, every pass
     through the oncoming lane met the bus: the expert stopped on the centre line, where the
     car hit it. A pass that comes back once past the car is clear."""
-    path = tmp_path / "c.yaml"
-    path.write_text(ONE_LANE_PASS_BEFORE_THE_BUS)
-    campaign = parse_campaign(path.read_text(), str(path))
-    row = execute_run(campaign, plan_jobs(campaign)[0], RunOptions(keep_trajectory=False))
-    assert row["status"] == "ok", row["error"]
+    row = _first_run(tmp_path, ONE_LANE_PASS_BEFORE_THE_BUS)
     assert not row["collided"] and not row["offroad"]
 
 
@@ -608,11 +606,7 @@ scenarios:
 
 
 def test_closed_loop_the_ego_turning_right_lets_the_bus_going_straight_on_pass(tmp_path):
-    path = tmp_path / "c.yaml"
-    path.write_text(T_JUNCTION_BUS_FROM_BEHIND)
-    campaign = parse_campaign(path.read_text(), str(path))
-    row = execute_run(campaign, plan_jobs(campaign)[0], RunOptions(keep_trajectory=False))
-    assert row["status"] == "ok", row["error"]
+    row = _first_run(tmp_path, T_JUNCTION_BUS_FROM_BEHIND)
     assert not row["collided"] and not row["offroad"]
 
 

@@ -198,7 +198,8 @@ class ExpertPlanner:
     def reset(self) -> None:
         self._cruise: float | None = None
         self._target_l = 0.0
-        # The last plan's lateral profile: (anchor world xy (2,), l0, dl0, target l, length, ddl0).
+        # The last plan's lateral profile: (anchor world xy (2,), l0, dl0, target l, length, ddl0,
+        # way back (station past the anchor, l, length) or None); see _lateral_path.
         self._prev_lateral: tuple | None = None
         # Where the chosen way back to the own lane starts: (world xy (2,), its target l).
         self._return_start: tuple[np.ndarray, float] | None = None
@@ -695,8 +696,9 @@ class ExpertPlanner:
 
         def candidate(lt: float, length: float, evasive: bool,
                       back: tuple[float, float, float] | None = None):
-            """(cost, lt, length, option, lpath, back) of the lateral path to lt over length
-            (and back, given (station, l, length) of a way back), None where it leaves the road."""
+            """(cost, lt, length, option, lpath, back, evasive) of the lateral path to lt over
+            length (and back, given (station, l, length) of a way back), None where it leaves
+            the road."""
             def lpath(s):
                 return _lateral_path(s, s0, l0, dl0, lt, length, ddl0, back)
             if bounds is not None:
