@@ -16,7 +16,7 @@ import pytest
 from bridgead.interface import PLAN_DT, T_MOT, Command, EgoState, GroundTruth, Observation
 from campaigns.jobs import plan_jobs
 from campaigns.observation import route_ahead
-from campaigns.planners.expert import ExpertPlanner
+from campaigns.planners.expert import ExpertConfig, ExpertPlanner
 from campaigns.planners.route_frame import RouteFrame
 from campaigns.runner import RunOptions, execute_run
 from campaigns.schema import parse_campaign
@@ -181,6 +181,59 @@ def test_a_turning_slowing_car_is_predicted_to_turn_across_the_ego_lane():
     assert abs(ds_end) < 0.5, tracks["s"][1]
     # Slowing to a standstill within the horizon: it stops where it is then.
     assert np.ptp(tracks["s"][2][-2:]) < 0.05 and np.ptp(tracks["l"][2][-2:]) < 0.05
+
+
+def _tracks_of_a_car_turning_at(yaw_rate: float, config: ExpertConfig | None = None) -> dict:
+    """The expert's tracks of the oncoming car of _turning_car_observation turning at
+    yaw_rate (rad/s) at a kept 5 m/s, seen at 0 and 0.5 s."""
+    expert = ExpertPlanner(config)
+    for t in (0.0, 0.5):
+        obs = _turning_car_observation(t, yaw_rate=yaw_rate, accel=0.0, v0=5.0)
+        expert.plan(obs)
+    return expert._actor_tracks(obs, RouteFrame(obs.route))
+
+
+def test_an_oncoming_car_turning_fast_at_a_kept_speed_may_go_on_turning():
+    """A car turning across the ego's path without slowing first (val-0099) turns much
+    faster than a lane change: beside its straight line, it may go on turning across the
+    ego's lane (row 1, likely). A slower turn at a kept speed (a drift, a lane change)
+    adds no turn."""
+    no_turn = ExpertConfig(turn_yaw_rate=np.inf)
+    fast = _tracks_of_a_car_turning_at(0.7)
+    assert len(fast["actor"]) == len(_tracks_of_a_car_turning_at(0.7, no_turn)["actor"]) + 1
+    assert fast["likely"][1] and fast["l"][1].min() < -3.5   # likely, across the ego's lane
+    slow = _tracks_of_a_car_turning_at(0.3)
+    assert len(slow["actor"]) == len(_tracks_of_a_car_turning_at(0.3, no_turn)["actor"])
+
+
+JUNCTION_TURN_ACROSS = """\
+name: val-side
+seed: 1000000
+runs_per_scenario: 1
+duration_s: 9
+planner: {name: expert}
+controller: {name: mpc}
+scenarios:
+  - id: val-0099-side-turn_across-junction
+    type: side
+    world: {layout: junction, lanes: 2, lane_width_m: 3.4, junction_angle_deg: 105.0, length_m: 300.0}
+    ego: {speed_mps: 10.073}
+    actors:
+      - kind: car
+        target: true
+        waypoints: [[0.0, 88.857, 3.4], [4.265, 66.631, 3.4], [4.546, 65.179, 3.243],
+                    [4.827, 63.794, 2.779], [5.107, 62.54, 2.029], [5.388, 61.476, 1.028],
+                    [5.669, 60.651, -0.177], [5.95, 60.102, -1.531], [6.23, 59.856, -2.97],
+                    [6.511, 59.923, -4.43], [6.652, 60.074, -5.145], [32.0, 94.261, -132.733]]
+        jitter: {s_m: 1.0, time_s: 0.25}
+"""
+
+
+def test_closed_loop_a_car_turning_across_without_slowing_is_let_past(tmp_path):
+    """val-0099 (the validation suite): read as keeping its heading, the car turning across
+    at 5.2 m/s was avoided by swerving right, into where it was going."""
+    row = _first_run(tmp_path, JUNCTION_TURN_ACROSS)
+    assert not row["collided"] and not row["offroad"]
 
 
 def test_a_car_at_constant_velocity_has_no_manoeuvre_rows():

@@ -10,7 +10,9 @@ runner). Each call:
    straight line in the world, which on a bend crosses the lanes); an actor seen turning
    while slowing over its last 1.5 s (yaw rate read against the road's heading, so that a
    bend is no turn) is expected to go on turning (until across the road), at its speed or
-   still slowing, and its straight line becomes a less likely track; an actor heading along
+   still slowing, and its straight line becomes a less likely track; an oncoming actor
+   turning toward the ego's side faster than a lane change does (over its last 0.5 s) may
+   go on turning at its speed, beside its straight line; an actor heading along
    the road while moving across it at lane_change_lat_speed or more is changing lanes: it
    likely ends at the centre of the lane it moves into, less likely goes on across;
 2. builds candidate lateral paths: stay on the current lane target, or move to a
@@ -112,6 +114,11 @@ class ExpertConfig:
     manoeuvre_window_s: float = 1.5   # s, the past the yaw rate and acceleration are fitted over
     manoeuvre_min_speed: float = 1.0  # m/s, slower samples have no reliable heading
     min_yaw_rate: float = 0.05        # rad/s, a turn below this is noise (a straight line)
+    # rad/s: an oncoming actor turning this fast across the centre line (over its last two
+    # samples) may be turning across the ego's path without slowing first: it may go on
+    # turning, beside keeping its heading (read as keeping it, the expert swerved into where
+    # the car was going; val-0099).
+    turn_yaw_rate: float = 0.45
     max_yaw_rate: float = 1.0         # rad/s (a car at 5 m/s on a 5 m radius)
     min_accel: float = 0.3            # m/s^2, a speed change below this is noise
     accel_range: tuple[float, float] = (-6.0, 2.0)   # m/s^2, what an estimate is clipped to
@@ -257,6 +264,22 @@ class ExpertPlanner:
         return (float(np.clip(yaw_rate, -c.max_yaw_rate, c.max_yaw_rate)),
                 float(np.clip(accel, *c.accel_range)))
 
+    def _recent_turn(self, actor_id: int, frame: RouteFrame, lanes: RoadLanes) -> float | None:
+        """The yaw rate (rad/s, relative to the road) over an actor's last two samples, where
+        it is in an oncoming lane, heading against the route and turning toward the ego's
+        side at turn_yaw_rate or more; else None."""
+        h = self._history.get(int(actor_id), [])
+        if len(h) < 2 or min(h[-1][4], h[-2][4]) < self.cfg.manoeuvre_min_speed:
+            return None
+        arr = np.array(h[-2:])
+        s, l = frame.project(arr[:, 1:3])
+        rel = np.unwrap(arr[:, 3] - frame.smooth_heading(s))
+        if not l[-1] > lanes.centre_line_l or np.cos(rel[-1]) > -0.5:   # not oncoming
+            return None
+        rate = float((rel[-1] - rel[-2]) / (arr[-1, 0] - arr[-2, 0]))
+        # Heading -x along the road, a turn toward the ego's side (decreasing l) is a left turn.
+        return rate if rate >= self.cfg.turn_yaw_rate else None
+
     def _hypotheses(self, manoeuvre: tuple[float, float] | None) -> tuple[list[tuple[float, float]], bool]:
         """(yaw rate, acceleration) pairs an actor may go on with besides keeping its
         velocity, and whether keeping its velocity stays a likely track. Turning while
@@ -323,8 +346,13 @@ class ExpertPlanner:
         unlikely: list[int] = []
         rows_xy, rows_psi = list(xy), list(psi)
         speed = np.hypot(*np.asarray(gt.velocities, dtype=float).T)
+        lanes = road_lanes(obs)
         for n, actor_id in enumerate(np.asarray(gt.ids).tolist()):
             hypotheses, keeps_likely = self._hypotheses(self._manoeuvre(int(actor_id), frame))
+            if not hypotheses:
+                turn = self._recent_turn(int(actor_id), frame, lanes)
+                if turn is not None:
+                    hypotheses = [(min(turn, c.max_yaw_rate), 0.0)]
             if not keeps_likely:
                 unlikely.append(n)
             if hypotheses:
@@ -342,7 +370,6 @@ class ExpertPlanner:
         unlikely_cost = np.where(likely, 0.0, c.unlikely_conflict_cost)    # (R,)
         s, l = frame.project(xy)                                           # (R, K)
         dpsi = psi - frame.heading(s)                                      # (R, K)
-        lanes = road_lanes(obs)
         follows = self._follows_road(dpsi[:, 0], l[:, 0], lanes) & self._no_turn_within(frame, s)
         for r in np.flatnonzero(follows):
             s[r], l[r] = self._along_road(frame, xy[r], float(s[r, 0]), float(l[r, 0]))
