@@ -699,3 +699,16 @@ def test_a_standstill_in_the_path_of_an_oncoming_car_is_no_refuge():
     tracks = expert._actor_tracks(obs, RouteFrame(obs.route))
     first, _ = expert._first_conflict(s_prof, lambda s: np.zeros_like(s), 0.0, tracks)
     assert (first[v_end < 0.5] < 0).all()
+
+
+def test_the_time_beyond_the_centre_line_is_counted_between_plans():
+    """The run's time with the car beyond the centre line (which the driving-direction
+    compliance scores in steps) is integrated from the plans' lateral offsets, linear in
+    between; an earlier plan time starts it afresh."""
+    expert = ExpertPlanner()
+    for t, l in [(0.0, 0.0), (0.5, 1.0), (1.0, 2.5), (1.5, 3.5), (2.0, 3.5), (2.5, 1.0)]:
+        expert._count_oncoming(t, l, 1.75)
+    # 1.0 -> 2.5 crosses at 1.75 (half way: 0.25 s), 1.5 s beyond, 3.5 -> 1.0 crosses at 0.35 s.
+    assert expert._oncoming_s == pytest.approx(0.25 + 1.0 + 0.35)
+    expert._count_oncoming(0.0, 3.0, 1.75)
+    assert expert._oncoming_s == 0.0

@@ -29,7 +29,8 @@ runner). Each call:
    a must, the less likely ones at a cost; where none keeps the lateral margin, one that
    keeps a tight margin beside actors that show no manoeuvre, at a high cost;
 4. chooses the cheapest path (braking hard, stopping, speed given up, leaving the own
-   lane, time beyond the centre line, evasive length and switching target cost), with
+   lane, time beyond the centre line and the run's steps of driving-direction compliance it
+   crosses, evasive length and switching target cost), with
    hysteresis so that it commits to a manoeuvre;
 5. samples the chosen (s(t), l(s)) at t + 0.5 ... 3.0 s and returns it in the ego frame.
 """
@@ -41,6 +42,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from bridgead.interface import PLAN_DT, T_MOT, Observation, Plan, RoadLanes
+from campaigns.metrics import ONCOMING_TOLERANCE_S, ONCOMING_VIOLATION_S
 from campaigns.planners.common import PLAN_TIMES, ego_pose, ego_to_world, world_to_ego
 from campaigns.planners.lanes import lane_targets, road_follow_reach, road_lanes
 from campaigns.planners.route_frame import RouteFrame
@@ -140,6 +142,11 @@ class ExpertConfig:
     off_lane_cost: float = 0.6       # per lane width away from the reference lane, per plan
     oncoming_lane_cost: float = 0.8  # extra for a lane beyond the centre line (l > 1.75 on the presets)
     oncoming_time_cost: float = 1.0  # per s the plan keeps the car's centre beyond the centre line
+    # ... and per threshold of the driving-direction compliance (campaigns.metrics) that the
+    # run's time beyond it so far plus the plan's passes: a pass that needs a little more
+    # than 2 s there scores as badly as one that takes the rest of the run.
+    oncoming_levels_s: tuple[float, ...] = (ONCOMING_TOLERANCE_S, ONCOMING_VIOLATION_S)
+    oncoming_level_cost: float = 1.0
     evasive_cost: float = 1.0
     switch_cost: float = 0.4         # changing the committed target
     reversal_cost: float = 3.0       # ... to one on the other side of the car, mid-manoeuvre
@@ -208,6 +215,10 @@ class ExpertPlanner:
         # The last plan's lateral profile: (anchor world xy (2,), l0, dl0, target l, length, ddl0,
         # way back (station past the anchor, l, length) or None); see _lateral_path.
         self._prev_lateral: tuple | None = None
+        # The run's time so far with the car beyond the centre line (s), and the last plan's
+        # (time, l) it is integrated from.
+        self._oncoming_s = 0.0
+        self._last_l: tuple[float, float] | None = None
         # Where the chosen way back to the own lane starts: (world xy (2,), its target l).
         self._return_start: tuple[np.ndarray, float] | None = None
         self.last_choice: dict | None = None   # for logging and tests
@@ -713,13 +724,14 @@ class ExpertPlanner:
         if self._return_start is not None and frame.project(self._return_start[0])[0] <= s0:
             self._target_l = self._return_start[1]   # the way back has begun: it is the target now
         self._remember(observation)
+        lanes = road_lanes(observation)
+        self._count_oncoming(float(observation.timestamp), l0, lanes.centre_line_l)
         tracks = self._actor_tracks(observation, frame)
         bounds = self._boundaries(observation)
         a0 = self._planned_accel(float(observation.timestamp))
         s_prof = self._profiles(v0, cruise, self._speed_limit(frame, s0, cruise), s0, a0)   # (O, T+1)
         v_ref = max(v0, cruise, 3.0)
         option_costs = self._options(v0, a0)[3]
-        lanes = road_lanes(observation)
 
         def candidate(lt: float, length: float, evasive: bool,
                       back: tuple[float, float, float] | None = None):
@@ -757,8 +769,11 @@ class ExpertPlanner:
                 cost += c.oncoming_lane_cost
             # Time with the car's centre beyond the centre line over the horizon, on the
             # option's own speed profile (the driving-direction compliance counts it).
-            over = lpath(s0 + s_prof[opt]) > lanes.centre_line_l
-            cost += c.oncoming_time_cost * c.dt * float(np.count_nonzero(over))
+            over_s = c.dt * float(np.count_nonzero(lpath(s0 + s_prof[opt]) > lanes.centre_line_l))
+            cost += c.oncoming_time_cost * over_s
+            if over_s > 0:
+                total = self._oncoming_s + over_s
+                cost += c.oncoming_level_cost * sum(total > level for level in c.oncoming_levels_s)
             if evasive:
                 cost += c.evasive_cost
             if abs(lt - self._target_l) > 0.1:
@@ -823,6 +838,20 @@ class ExpertPlanner:
         s_wp = s0 + np.interp(PLAN_TIMES, times, s_prof[opt])                # (T_PLAN,)
         world = frame.position(s_wp, lpath(s_wp))
         return Plan(trajectory=world_to_ego(observation.ego2world, world))
+
+    def _count_oncoming(self, t: float, l: float, centre_line_l: float) -> None:
+        """Adds the time since the last plan that the car spent beyond the centre line to
+        _oncoming_s, l (m) linear in between (a plan at an earlier time starts afresh)."""
+        if self._last_l is not None and t < self._last_l[0] - 1e-9:
+            self._oncoming_s = 0.0
+        elif self._last_l is not None:
+            t_prev, l_prev = self._last_l
+            a, b = l_prev - centre_line_l, l - centre_line_l
+            if a > 0 and b > 0:
+                self._oncoming_s += t - t_prev
+            elif (a > 0) != (b > 0):
+                self._oncoming_s += (t - t_prev) * max(a, b) / abs(b - a)
+        self._last_l = (t, l)
 
     def _planned_accel(self, t: float) -> float:
         """The acceleration (m/s^2) the previous plan intended at time t (0 without one, or
