@@ -116,10 +116,10 @@ class ExpertConfig:
     manoeuvre_window_s: float = 1.5   # s, the past the yaw rate and acceleration are fitted over
     manoeuvre_min_speed: float = 1.0  # m/s, slower samples have no reliable heading
     min_yaw_rate: float = 0.05        # rad/s, a turn below this is noise (a straight line)
-    # rad/s: an oncoming actor turning this fast across the centre line (over its last two
-    # samples) may be turning across the ego's path without slowing first: it may go on
-    # turning, beside keeping its heading (read as keeping it, the expert swerved into where
-    # the car was going; val-0099).
+    # rad/s: an actor in an oncoming lane turning this fast toward the ego's side (over its
+    # last two samples; a lane change turns at about 0.1-0.3) may be turning across the
+    # ego's path without slowing first: it may go on turning, beside keeping its heading
+    # (read as keeping it, the expert swerved into where the car was going; val-0099).
     turn_yaw_rate: float = 0.45
     max_yaw_rate: float = 1.0         # rad/s (a car at 5 m/s on a 5 m radius)
     min_accel: float = 0.3            # m/s^2, a speed change below this is noise
