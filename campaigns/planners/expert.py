@@ -117,7 +117,7 @@ class ExpertConfig:
     manoeuvre_min_speed: float = 1.0  # m/s, slower samples have no reliable heading
     min_yaw_rate: float = 0.05        # rad/s, a turn below this is noise (a straight line)
     # rad/s: an actor in an oncoming lane turning this fast toward the ego's side (over its
-    # last two samples; a lane change turns at about 0.1-0.3) may be turning across the
+    # last two samples; most lane changes turn slower) may be turning across the
     # ego's path without slowing first: it may go on turning, beside keeping its heading
     # (read as keeping it, the expert swerved into where the car was going; val-0099).
     turn_yaw_rate: float = 0.45
