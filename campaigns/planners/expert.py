@@ -253,6 +253,16 @@ class ExpertPlanner:
             history[int(actor_id)] = h
         self._history = history
 
+    def _moving_samples(self, actor_id: int) -> np.ndarray | None:
+        """(M, 5) the actor's latest samples (t, x, y, yaw, speed) in a row at
+        manoeuvre_min_speed or faster, oldest first; None with fewer than two."""
+        moving = []
+        for sample in reversed(self._history.get(int(actor_id), [])):
+            if sample[4] < self.cfg.manoeuvre_min_speed:
+                break
+            moving.append(sample)
+        return np.array(moving[::-1]) if len(moving) >= 2 else None
+
     def _manoeuvre(self, actor_id: int, frame: RouteFrame) -> tuple[float, float] | None:
         """(yaw rate relative to the road, rad/s; acceleration, m/s^2) of an actor, fitted
         (least squares) over its recent samples, or None with fewer than two moving samples
@@ -260,14 +270,9 @@ class ExpertPlanner:
         heading flipped by pi). The heading is read against the road's at the actor's
         station, so that following a bend is no turn (the road-following reads that)."""
         c = self.cfg
-        moving = []
-        for sample in reversed(self._history.get(int(actor_id), [])):
-            if sample[4] < c.manoeuvre_min_speed:
-                break
-            moving.append(sample)
-        if len(moving) < 2:
+        arr = self._moving_samples(actor_id)                               # (M, 5)
+        if arr is None:
             return None
-        arr = np.array(moving[::-1])                                       # (M, 5)
         s, _ = frame.project(arr[:, 1:3])
         relative = np.unwrap(arr[:, 3] - frame.smooth_heading(s))
         yaw_rate = float(np.polyfit(arr[:, 0], relative, 1)[0])
@@ -279,10 +284,10 @@ class ExpertPlanner:
         """The yaw rate (rad/s, relative to the road) over an actor's last two samples, where
         it is in an oncoming lane, heading against the route and turning toward the ego's
         side at turn_yaw_rate or more; else None."""
-        h = self._history.get(int(actor_id), [])
-        if len(h) < 2 or min(h[-1][4], h[-2][4]) < self.cfg.manoeuvre_min_speed:
+        moving = self._moving_samples(actor_id)
+        if moving is None:
             return None
-        arr = np.array(h[-2:])
+        arr = moving[-2:]
         s, l = frame.project(arr[:, 1:3])
         rel = np.unwrap(arr[:, 3] - frame.smooth_heading(s))
         if not l[-1] > lanes.centre_line_l or np.cos(rel[-1]) > -0.5:   # not oncoming
