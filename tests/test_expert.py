@@ -316,6 +316,85 @@ def test_an_actor_through_the_junction_the_route_turns_off_at_follows_the_road()
     assert list(follows) == [True, False]
 
 
+
+def _drifting_on_the_road_straight_on(ahead_m: float, lat_m: float, lat_speed: float,
+                                      speed: float = 6.0) -> Observation:
+    """The ego at the start of the junction's left-turn route (it turns off at s = 60 m), and
+    a car oncoming on the road that goes straight on there, ahead_m along it and lat_m left
+    of the route's line, moving across at lat_speed (m/s, left positive), its velocity kept."""
+    from worlds.layouts import make_junction
+    route = make_junction().routes["left"]
+    e2w = ego_on_route(route, 0.0)
+    ego_xy, rot = e2w[:2, 3], e2w[:2, :2]
+    along = rot[:, 0]                                                     # world, the approach's axis
+    xy = ego_xy + ahead_m * along + lat_m * rot[:, 1]
+    vel = -speed * along + lat_speed * rot[:, 1]                          # world
+    yaw_a = float(np.arctan2(vel[1], vel[0]))
+    steps = PLAN_DT * np.arange(1, T_MOT + 1)
+    pred = ((xy[None] + vel[None] * steps[:, None]) - ego_xy) @ rot      # ego frame (T_MOT, 2)
+    centre = (xy - ego_xy) @ rot
+    box = [centre[0], centre[1], 0.8, 4.5, 1.9, 1.6, yaw_a - route.heading_at(0.0)]
+    gt = GroundTruth(boxes=np.array([box]), classes=["car"], velocities=(vel @ rot)[None],
+                     ids=np.array([1]), is_target=np.array([True]), predicted_xy=pred[None])
+    ego = EgoState(speed=7.0, velocity=np.array([7.0, 0.0]), acceleration=np.zeros(2),
+                   yaw_rate=0.0, canbus=np.zeros(16))
+    return Observation(timestamp=0.0, images={}, calibration={}, ego2world=e2w, ego_state=ego,
+                       route=route_ahead(route, 0.0), command=Command.LEFT, ground_truth=gt)
+
+
+def test_a_car_drifting_in_ahead_of_a_junction_turn_ends_in_the_ego_lane():
+    """vfr-0026 (a validation draw): ahead of the junction the route turns left at, an
+    oncoming car on the road straight on drifts from its lane into the ego's. Its straight
+    line laid into the route's turn swept across every lane; read on the road it is on, it
+    ends in the ego's lane (a likely track), and going on across becomes the less likely one."""
+    obs = _drifting_on_the_road_straight_on(50.0, 3.0, -1.5)
+    frame = RouteFrame(obs.route)
+    tracks = ExpertPlanner()._actor_tracks(obs, frame)
+    assert not tracks["likely"][0]                                        # its straight line
+    likely = np.flatnonzero(tracks["likely"] & (tracks["actor"] == 0))
+    assert likely.size == 1
+    row = likely[0]
+    assert tracks["l"][row, -1] == pytest.approx(0.0, abs=0.05)           # settled in the ego's lane
+    assert tracks["s"][row, -1] < 50.0                                    # on the approach, before the turn
+    assert np.all(np.diff(tracks["s"][row]) < 0)                          # coming towards the ego
+
+
+def test_a_car_keeping_its_lane_on_the_road_straight_on_changes_lanes_in_no_track():
+    """The same car keeping its lane: its own track only (no lane change read into it)."""
+    obs = _drifting_on_the_road_straight_on(50.0, 3.5, 0.0)
+    tracks = ExpertPlanner()._actor_tracks(obs, RouteFrame(obs.route))
+    assert list(tracks["actor"]) == [0] and tracks["likely"][0]
+
+
+JUNCTION_LEFT_DRIFT_IN = """\
+name: val-frontal
+seed: 1400000
+runs_per_scenario: 1
+duration_s: 9
+planner: {name: expert}
+controller: {name: mpc}
+scenarios:
+  - id: vfr-0026-frontal-drift_in-junction-left
+    type: frontal
+    world: {layout: junction, lanes: 1, lane_width_m: 3.55, junction_angle_deg: 113.0, length_m: 300.0}
+    ego: {speed_mps: 6.764, route: left}
+    actors:
+      - kind: car
+        target: true
+        waypoints: [[0.0, 52.014, 3.55], [0.594, 49.476, 3.55], [3.125, 39.323, -0.197],
+                    [32.0, -84.137, -0.197]]
+        jitter: {s_m: 5.0, l_m: 0.3}
+"""
+
+
+def test_closed_loop_a_car_drifting_in_ahead_of_a_left_turn_is_passed(tmp_path):
+    """vfr-0026: predicted to cross the ego's lane and leave the road, the car was let past
+    by braking in its path (a collision at 4.3 m/s); read on the road straight on, it is
+    passed in the lane it left (a one-lane road: no other way past)."""
+    row = _first_run(tmp_path, JUNCTION_LEFT_DRIFT_IN)
+    assert not row["collided"] and not row["offroad"]
+
+
 S_BEND_DRIFT_IN = """\
 name: val-frontal
 seed: 1400000

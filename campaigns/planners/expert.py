@@ -14,7 +14,9 @@ runner). Each call:
    turning toward the ego's side faster than a lane change does (over its last 0.5 s) may
    go on turning at its speed, beside its straight line; an actor heading along
    the road while moving across it at lane_change_lat_speed or more is changing lanes: it
-   likely ends at the centre of the lane it moves into, less likely goes on across;
+   likely ends at the centre of the lane it moves into, less likely goes on across (where
+   the route turns off at a junction ahead, an oncoming actor on the road that goes straight
+   on there is read on that road's lanes);
 2. builds candidate lateral paths: stay on the current lane target, or move to a
    neighbouring lane (a lane width either side), or just far enough beside a standing
    actor, with a quintic lateral profile l(s) (from the previous plan's offset, slope and
@@ -391,13 +393,18 @@ class ExpertPlanner:
             s[r], l[r] = self._along_road(frame, xy[r], float(s[r, 0]), float(l[r, 0]))
             dpsi[r] = dpsi[r, 0] + (psi[r] - psi[r, 0])                    # its turn, relative to the road
         past_l = self._past_l(gt.ids, frame, l[:, 0])
-        lane_change = self._lane_changes(l, dpsi, follows, len(boxes), lanes, past_l)
-        if lane_change:
-            rows = [r for r, _ in lane_change]
-            s = np.concatenate([s, s[rows]])
-            l = np.concatenate([l, np.stack([row for _, row in lane_change])])
-            ended = np.abs(l[len(actor):] - l[rows]) > 1e-9                # past the lane centre: straight
-            dpsi = np.concatenate([dpsi, np.where(ended, 0.0, dpsi[rows])])
+        # (row, s, l, dpsi) of each lane-changing actor's track ending in a lane.
+        changes = []
+        for r, row_l in self._lane_changes(l, dpsi, follows, len(boxes), lanes, past_l):
+            ended = np.abs(row_l - l[r]) > 1e-9                            # past the lane centre: straight
+            changes.append((r, s[r], row_l, np.where(ended, 0.0, dpsi[r])))
+        changes += self._through_road_changes(obs, frame, xy[:len(boxes)], psi[:len(boxes)],
+                                              follows[:len(boxes)], lanes)
+        if changes:
+            rows = [r for r, *_ in changes]
+            s = np.concatenate([s, np.stack([row_s for _, row_s, _, _ in changes])])
+            l = np.concatenate([l, np.stack([row_l for _, _, row_l, _ in changes])])
+            dpsi = np.concatenate([dpsi, np.stack([row_dpsi for *_, row_dpsi in changes])])
             actor = np.concatenate([actor, actor[rows]])
             likely = np.concatenate([likely, np.ones(len(rows), dtype=bool)])
             unlikely_cost = np.concatenate([unlikely_cost, np.zeros(len(rows))])
@@ -410,6 +417,65 @@ class ExpertPlanner:
         steady = np.bincount(actor, minlength=len(boxes))[actor] == 1     # one track: no manoeuvre seen
         return {"s": s, "l": l, "along": along, "across": across, "v_along": v_along, "actor": actor,
                 "likely": likely, "unlikely_cost": unlikely_cost, "steady": steady}
+
+    def _straight_on_frame(self, frame: RouteFrame, s0: float) -> RouteFrame | None:
+        """Where the route turns off at a junction ahead of the car (at s0), the road it
+        is on going straight on: the route up to the turn, then its tangent there for 200 m
+        (None without such a turn ahead). Lanes and offsets are the route's (every road of a
+        world has the same lanes, RoadLanes)."""
+        curvature = _route_curvature(frame)
+        if curvature is None:
+            return None
+        mid, kappa = curvature
+        turns = mid[kappa > 1.0 / self.cfg.junction_turn_radius]
+        if not turns.size or turns.min() <= s0:
+            return None
+        # A little before the turn (the smoothed curvature rises a segment early): the
+        # straight approach's own heading there, not the turn's first.
+        s_turn = float(turns.min()) - 3.0
+        corner = frame.position(s_turn)
+        h = float(frame.heading(s_turn))
+        far = corner + 200.0 * np.array([np.cos(h), np.sin(h)])
+        return RouteFrame(np.concatenate([frame.points[frame.s < s_turn - 1e-6], corner[None], far[None]]))
+
+    def _through_road_changes(self, obs: Observation, frame: RouteFrame, xy: np.ndarray, psi: np.ndarray,
+                              follows: np.ndarray, lanes: RoadLanes
+                              ) -> list[tuple[int, np.ndarray, np.ndarray, np.ndarray]]:
+        """(row, s, l, dpsi) (K,) in route coordinates, like _lane_changes' tracks, for the
+        oncoming actors ahead on the road that goes straight on where the route turns off
+        at a junction (_straight_on_frame) that move across that road's lanes: the same
+        track, ending at the centre of the lane it moves into, read in that road's
+        coordinates. Such an actor is no route-follower (_no_turn_within), and its straight
+        line laid into the route's turn sweeps across every lane: a car drifting into the
+        ego's lane ahead of a left turn was predicted to cross it and leave the road, and
+        the expert braked to let it, in its path (vfr-0026). xy (N, K, 2) world, psi (N, K)
+        world headings of rows 0..N-1 (velocity kept), follows (N,) the route-frame reading."""
+        c = self.cfg
+        pos, _ = ego_pose(obs)
+        s0 = float(frame.project(pos)[0])
+        road = self._straight_on_frame(frame, s0)
+        if road is None:
+            return []
+        s_r, l_r = road.project(xy)                                        # (N, K)
+        dpsi_r = psi - road.heading(s_r)                                   # (N, K)
+        oncoming = (np.cos(dpsi_r[:, 0]) < -np.cos(np.radians(c.road_follow_max_angle_deg))) \
+            & (np.abs(l_r[:, 0]) < road_follow_reach(lanes, c.road_follow_max_offset)) \
+            & (s_r[:, 0] > s0) & ~follows
+        picked = np.flatnonzero(oncoming)
+        if not picked.size:
+            return []
+        ids = np.asarray(obs.ground_truth.ids)[picked]
+        past = self._past_l(ids, road, l_r[picked, 0])
+        out = []
+        for m, row_l in self._lane_changes(l_r[picked], dpsi_r[picked], np.ones(len(picked), dtype=bool),
+                                           len(picked), lanes, past):
+            n = int(picked[m])
+            ended = np.abs(row_l - l_r[n]) > 1e-9
+            world = road.position(s_r[n], row_l)                           # (K, 2)
+            heading = np.where(ended, road.heading(s_r[n]) + np.pi, psi[n])
+            s_new, l_new = frame.project(world)
+            out.append((n, s_new, l_new, heading - frame.heading(s_new)))
+        return out
 
     def _past_l(self, ids, frame: RouteFrame, l_now: np.ndarray) -> np.ndarray:
         """(N,) each actor's lateral offset (m) at its oldest remembered state (up to
