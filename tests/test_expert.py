@@ -209,7 +209,7 @@ def test_an_oncoming_car_turning_fast_at_a_kept_speed_may_go_on_turning():
 JUNCTION_TURN_ACROSS = """\
 name: val-side
 seed: 1000000
-runs_per_scenario: 1
+runs_per_scenario: 2
 duration_s: 9
 planner: {name: expert}
 controller: {name: mpc}
@@ -219,21 +219,102 @@ scenarios:
     world: {layout: junction, lanes: 2, lane_width_m: 3.4, junction_angle_deg: 105.0, length_m: 300.0}
     ego: {speed_mps: 10.073}
     actors:
-      - kind: car
-        target: true
-        waypoints: [[0.0, 88.857, 3.4], [4.265, 66.631, 3.4], [4.546, 65.179, 3.243],
-                    [4.827, 63.794, 2.779], [5.107, 62.54, 2.029], [5.388, 61.476, 1.028],
-                    [5.669, 60.651, -0.177], [5.95, 60.102, -1.531], [6.23, 59.856, -2.97],
-                    [6.511, 59.923, -4.43], [6.652, 60.074, -5.145], [32.0, 94.261, -132.733]]
-        jitter: {s_m: 1.0, time_s: 0.25}
+    - kind: car
+      target: true
+      waypoints:
+      - [0.0, 88.857, 3.4]
+      - [4.265, 66.631, 3.4]
+      - [4.406, 65.901, 3.361]
+      - [4.546, 65.179, 3.243]
+      - [4.686, 64.474, 3.048]
+      - [4.827, 63.794, 2.779]
+      - [4.967, 63.147, 2.438]
+      - [5.107, 62.54, 2.029]
+      - [5.248, 61.981, 1.557]
+      - [5.388, 61.476, 1.028]
+      - [5.529, 61.031, 0.448]
+      - [5.669, 60.651, -0.177]
+      - [5.809, 60.34, -0.839]
+      - [5.95, 60.102, -1.531]
+      - [6.09, 59.94, -2.244]
+      - [6.23, 59.856, -2.97]
+      - [6.371, 59.85, -3.702]
+      - [6.511, 59.923, -4.43]
+      - [6.652, 60.074, -5.145]
+      - [32.0, 94.261, -132.733]
+      jitter: {s_m: 1.0, time_s: 0.25}
+    - kind: truck
+      waypoints:
+      - [0.0, 149.367, 6.8]
+      - [20.206, -99.499, 6.8]
+    - kind: car
+      waypoints:
+      - [0.0, 192.403, 6.8]
+      - [23.7, -99.5, 6.8]
+    - kind: car
+      waypoints:
+      - [0.0, 160.471, -6.053]
+      yaw_deg: -3.339
+    - kind: pedestrian
+      waypoints:
+      - [0.0, 92.821, 10.0]
+      - [32.0, 141.644, 10.0]
+    - kind: cyclist
+      waypoints:
+      - [0.0, 41.761, -4.05]
+      - [32.0, 164.972, -4.05]
+    - kind: car
+      waypoints:
+      - [0.0, 65.028, -10.496]
+      - [20.322, 12.129, 186.924]
 """
 
 
-def test_closed_loop_a_car_turning_across_without_slowing_is_let_past(tmp_path):
+@pytest.mark.parametrize("run_index", [0, 1])
+def test_closed_loop_a_car_turning_across_without_slowing_is_let_past(tmp_path, run_index):
     """val-0099 (the validation suite): read as keeping its heading, the car turning across
-    at 5.2 m/s was avoided by swerving right, into where it was going."""
-    row = _first_run(tmp_path, JUNCTION_TURN_ACROSS)
+    at 5.2 m/s was avoided by swerving right, into where it was going (run 0). In run 1 the
+    plan comes 0.3 s into the turn, at 0.3 rad/s: read as a drift into the ego's lane, the
+    car was avoided in the outer lane it was turning into; where a road opens off the ego's
+    right, such a turn is a turn across (turn_onset_yaw_rate), and it may get tighter
+    (across_turn_radius)."""
+    row = _first_run(tmp_path, JUNCTION_TURN_ACROSS, run_index)
     assert not row["collided"] and not row["offroad"]
+
+
+def _start_observation(tmp_path, world: str, route: str = "straight"):
+    """The privileged observation at t = 0 of an empty scenario on `world` (a preset or a
+    flow mapping), with its route frame and the expert's road boundaries."""
+    from campaigns.planners.lanes import road_lanes
+    from campaigns.runner import draw_jitter, start_simulation
+    path = tmp_path / "w.yaml"
+    path.write_text(f"""name: w\nseed: 0\nruns_per_scenario: 1\nduration_s: 4\nplanner: {{name: expert}}
+controller: {{name: mpc}}\nscenarios:\n  - {{id: empty, type: control, world: {world},
+      ego: {{speed_mps: 10, route: {route}}}, actors: []}}\n""")
+    campaign = parse_campaign(path.read_text(), str(path))
+    sc = campaign.scenarios[0]
+    obs = start_simulation(campaign, sc, draw_jitter(sc, 0, 0), True, False).observe(0, 0.0)
+    frame = RouteFrame(obs.route)
+    expert = ExpertPlanner()
+    s0 = float(frame.project(obs.ego2world[:2, 3])[0])
+
+    def opens(ahead_m: float) -> bool:
+        return expert._road_opens_right(frame, s0 + ahead_m, road_lanes(obs), expert._boundaries(obs),
+                                        obs.ego2world)
+    return opens
+
+
+@pytest.mark.parametrize("world, opens_at", [
+    ("straight", []),
+    ("junction", [50.0, 60.0]),                                           # the junction: 60 m ahead
+    ("{layout: t_junction, direction: left}", []),                        # its side road: on the left
+    ("{layout: t_junction, direction: right}", [50.0, 60.0]),
+])
+def test_a_road_opens_off_the_ego_right_only_at_a_junction_arm(tmp_path, world, opens_at):
+    opens = _start_observation(tmp_path, world)
+    for ahead in (20.0, 35.0, 50.0, 60.0):
+        assert opens(ahead) == (ahead in opens_at), (world, ahead)
+    assert not opens(62.0 if world == "straight" else 80.0)              # beyond the map's crop: unknown
 
 
 def test_a_car_at_constant_velocity_has_no_manoeuvre_rows():
@@ -263,12 +344,14 @@ def test_turning_at_a_kept_speed_is_a_lane_change_that_ends_in_the_lane_it_enter
     assert lane_change.min() == pytest.approx(0.0, abs=1e-9) and lane_change[-1] == pytest.approx(0.0)
 
 
-def _first_run(tmp_path, campaign_text: str) -> dict:
-    """The row of run 0 of the campaign file's first scenario, checked to have run."""
+def _first_run(tmp_path, campaign_text: str, run_index: int = 0) -> dict:
+    """The row of run run_index (default 0) of the campaign file's first scenario, checked
+    to have run."""
     path = tmp_path / "c.yaml"
     path.write_text(campaign_text)
     campaign = parse_campaign(path.read_text(), str(path))
-    row = execute_run(campaign, plan_jobs(campaign)[0], RunOptions(keep_trajectory=False))
+    job = next(j for j in plan_jobs(campaign.with_overrides(runs=run_index + 1)) if j.run_index == run_index)
+    row = execute_run(campaign, job, RunOptions(keep_trajectory=False))
     assert row["status"] == "ok", row["error"]
     return row
 

@@ -11,8 +11,9 @@ runner). Each call:
    while slowing over its last 1.5 s (yaw rate read against the road's heading, so that a
    bend is no turn) is expected to go on turning (until across the road), at its speed or
    still slowing, and its straight line becomes a less likely track; an oncoming actor
-   turning toward the ego's side faster than a lane change does (over its last 0.5 s) may
-   go on turning at its speed, beside its straight line; an actor heading along
+   turning toward the ego's side faster than a lane change does (over its last 0.5 s), or
+   as fast as a turn begins where a road opens off the ego's right near it, may go on
+   turning at its speed (and, at its onset, tighter), beside its straight line; an actor heading along
    the road while moving across it at lane_change_lat_speed or more is changing lanes: it
    likely ends at the centre of the lane it moves into, less likely goes on across (where
    the route turns off at a junction ahead, an oncoming actor on the road that goes straight
@@ -39,6 +40,7 @@ runner). Each call:
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -123,6 +125,19 @@ class ExpertConfig:
     # ego's path without slowing first: it may go on turning, beside keeping its heading
     # (read as keeping it, the expert swerved into where the car was going; val-0099).
     turn_yaw_rate: float = 0.45
+    # ... or this fast where a road opens off the ego's right side near it (no kerb between
+    # the ego's lane and beyond its right kerb within turn_opening_reach_m of the actor's
+    # station): the first half second of a left turn across (vsd-0000, a validation draw:
+    # 0.29 rad/s, read as a drift into the ego's lane, the expert moved to the outer lane
+    # the car was turning into). Where no road opens, such a turn would leave the road.
+    turn_onset_yaw_rate: float = 0.25
+    turn_opening_reach_m: tuple[float, float] = (-15.0, 5.0)   # m, stations about the actor's
+    # A turn across read at its onset understates how tight it gets: the car may also turn
+    # at its speed on this radius (m; a left turn into a junction's arm), a second likely
+    # track (vsd-0000: read at 0.29 rad/s, the turn seemed to cross the outer lane behind
+    # the ego, which went on at its speed; the car turned at 0.7 rad/s).
+    across_turn_radius: float = 8.0
+    across_turn_lat_accel: float = 4.0   # m/s^2, ... at no more than this lateral acceleration
     max_yaw_rate: float = 1.0         # rad/s (a car at 5 m/s on a 5 m radius)
     min_accel: float = 0.3            # m/s^2, a speed change below this is noise
     accel_range: tuple[float, float] = (-6.0, 2.0)   # m/s^2, what an estimate is clipped to
@@ -282,10 +297,12 @@ class ExpertPlanner:
         return (float(np.clip(yaw_rate, -c.max_yaw_rate, c.max_yaw_rate)),
                 float(np.clip(accel, *c.accel_range)))
 
-    def _recent_turn(self, actor_id: int, frame: RouteFrame, lanes: RoadLanes) -> float | None:
+    def _recent_turn(self, actor_id: int, frame: RouteFrame, lanes: RoadLanes,
+                     opens_right: Callable[[float], bool] | None = None) -> float | None:
         """The yaw rate (rad/s, relative to the road) over an actor's last two samples, where
         it is in an oncoming lane, heading against the route and turning toward the ego's
-        side at turn_yaw_rate or more; else None."""
+        side at turn_yaw_rate or more, or at turn_onset_yaw_rate or more where a road opens
+        off the ego's right near its station (opens_right(s), _road_opens_right); else None."""
         moving = self._moving_samples(actor_id)
         if moving is None:
             return None
@@ -296,7 +313,32 @@ class ExpertPlanner:
             return None
         rate = float((rel[-1] - rel[-2]) / (arr[-1, 0] - arr[-2, 0]))
         # Heading -x along the road, a turn toward the ego's side (decreasing l) is a left turn.
-        return rate if rate >= self.cfg.turn_yaw_rate else None
+        if rate >= self.cfg.turn_yaw_rate:
+            return rate
+        if rate >= self.cfg.turn_onset_yaw_rate and opens_right is not None and opens_right(float(s[-1])):
+            return rate
+        return None
+
+    def _road_opens_right(self, frame: RouteFrame, s_actor: float, lanes: RoadLanes,
+                          bounds: np.ndarray | None, ego2world: np.ndarray) -> bool:
+        """Whether, at some station within turn_opening_reach_m of s_actor (every 2.5 m), a
+        line across the road from the ego's lane to 4 m beyond its right kerb touches no
+        road boundary: a road (a junction's arm) opens off the ego's right there. Only where
+        the map reaches (5 m inside the extent of its boundaries in the ego frame: the
+        ground-truth map is cropped, and beyond the crop every line touches nothing)."""
+        if bounds is None:
+            return False
+        extent = np.abs(world_to_ego(ego2world, bounds.reshape(-1, 2))).max(axis=0) - 5.0   # (2,)
+        lo, hi = self.cfg.turn_opening_reach_m
+        stations = s_actor + np.arange(lo, hi + 1e-9, 2.5)                  # (S,)
+        across = np.arange(0.0, lanes.kerb_l[0] - 4.0, -0.25)               # (A,) l, m, 0.25 apart
+        for st in stations:
+            pts = frame.position(np.full(len(across), st), across)          # (A, 2) world
+            if np.any(np.abs(world_to_ego(ego2world, pts)) > extent):
+                continue
+            if not self._too_close(pts, bounds, 0.2):
+                return True
+        return False
 
     def _hypotheses(self, manoeuvre: tuple[float, float] | None) -> tuple[list[tuple[float, float]], bool]:
         """(yaw rate, acceleration) pairs an actor may go on with besides keeping its
@@ -365,12 +407,22 @@ class ExpertPlanner:
         rows_xy, rows_psi = list(xy), list(psi)
         speed = np.hypot(*np.asarray(gt.velocities, dtype=float).T)
         lanes = road_lanes(obs)
+        bounds: list[np.ndarray | None] = []   # the road boundaries, read once a turn needs them
+
+        def opens_right(s_actor: float) -> bool:
+            if not bounds:
+                bounds.append(self._boundaries(obs))
+            return self._road_opens_right(frame, s_actor, lanes, bounds[0], obs.ego2world)
         for n, actor_id in enumerate(np.asarray(gt.ids).tolist()):
             hypotheses, keeps_likely = self._hypotheses(self._manoeuvre(int(actor_id), frame))
             if not hypotheses:
-                turn = self._recent_turn(int(actor_id), frame, lanes)
+                turn = self._recent_turn(int(actor_id), frame, lanes, opens_right)
                 if turn is not None:
                     hypotheses = [(min(turn, c.max_yaw_rate), 0.0)]
+                    v = max(float(speed[n]), 1e-3)
+                    tight = min(v / c.across_turn_radius, c.across_turn_lat_accel / v, c.max_yaw_rate)
+                    if tight > hypotheses[0][0] + c.min_yaw_rate:
+                        hypotheses.append((tight, 0.0))
             if not keeps_likely:
                 unlikely.append(n)
             if hypotheses:
