@@ -475,11 +475,7 @@ class ExpertPlanner:
         is on going straight on: the route up to the turn, then its tangent there for 200 m
         (None without such a turn ahead). Lanes and offsets are the route's (every road of a
         world has the same lanes, RoadLanes)."""
-        curvature = _route_curvature(frame)
-        if curvature is None:
-            return None
-        mid, kappa = curvature
-        turns = mid[kappa > 1.0 / self.cfg.junction_turn_radius]
+        turns = self._junction_turns(frame)
         if not turns.size or turns.min() <= s0:
             return None
         # A little before the turn (the smoothed curvature rises a segment early): the
@@ -604,6 +600,15 @@ class ExpertPlanner:
         return (np.abs(np.sin(dpsi)) < np.sin(np.radians(c.road_follow_max_angle_deg))) \
             & (np.abs(l) < road_follow_reach(lanes, c.road_follow_max_offset))
 
+    def _junction_turns(self, frame: RouteFrame) -> np.ndarray:
+        """Stations (m, segment midpoints) where the route bends sharper than
+        junction_turn_radius: its junction turns (empty for none)."""
+        curvature = _route_curvature(frame)
+        if curvature is None:
+            return np.zeros(0)
+        mid, kappa = curvature
+        return mid[kappa > 1.0 / self.cfg.junction_turn_radius]
+
     def _no_turn_within(self, frame: RouteFrame, s: np.ndarray) -> np.ndarray:
         """(R,) bool: the route has no junction turn (curvature above 1 / junction_turn_radius)
         within a track's stations s (R, K) and 10 m beyond them in its direction of travel.
@@ -614,11 +619,7 @@ class ExpertPlanner:
         truck through the junction the ego turns off at, drifting into the ego's lane and
         read on its straight line, was predicted to cross the lane and leave it, and the
         ego stopped in its path)."""
-        curvature = _route_curvature(frame)
-        if curvature is None:
-            return np.ones(len(s), dtype=bool)
-        mid, kappa = curvature
-        turns = mid[kappa > 1.0 / self.cfg.junction_turn_radius]
+        turns = self._junction_turns(frame)
         if not turns.size:
             return np.ones(len(s), dtype=bool)
         forward = s[:, -1] >= s[:, 0]
