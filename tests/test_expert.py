@@ -449,7 +449,9 @@ def test_a_car_keeping_its_lane_on_the_road_straight_on_changes_lanes_in_no_trac
     assert list(tracks["actor"]) == [0] and tracks["likely"][0]
 
 
-JUNCTION_LEFT_DRIFT_IN = """\
+# The campaign of the 60-scenario frontal validation draw (docs/experiments.md, fifth
+# pass): its draws replayed one at a time, each with its own seeds.
+FRONTAL_DRAW = """\
 name: val-frontal
 seed: 1400000
 runs_per_scenario: 1
@@ -457,6 +459,10 @@ duration_s: 9
 planner: {name: expert}
 controller: {name: mpc}
 scenarios:
+"""
+
+
+JUNCTION_LEFT_DRIFT_IN = FRONTAL_DRAW + """\
   - id: vfr-0026-frontal-drift_in-junction-left
     type: frontal
     world: {layout: junction, lanes: 1, lane_width_m: 3.55, junction_angle_deg: 113.0, length_m: 300.0}
@@ -478,14 +484,7 @@ def test_closed_loop_a_car_drifting_in_ahead_of_a_left_turn_is_passed(tmp_path):
     assert not row["collided"] and not row["offroad"]
 
 
-S_BEND_DRIFT_IN = """\
-name: val-frontal
-seed: 1400000
-runs_per_scenario: 1
-duration_s: 9
-planner: {name: expert}
-controller: {name: mpc}
-scenarios:
+S_BEND_DRIFT_IN = FRONTAL_DRAW + """\
   - id: vfr-0012-frontal-drift_in-s_bend
     type: frontal
     world: {layout: s_bend, radius_m: 147.0, direction: left, lanes: 2, lane_width_m: 3.6,
@@ -505,14 +504,7 @@ def test_closed_loop_a_bus_drifting_into_the_ego_lane_is_passed_on_the_outer_lan
     assert not row["collided"] and not row["offroad"] and row["oncoming_time_s"] == 0.0
 
 
-STRAIGHT_TRUCK_DRIFT_IN = """\
-name: val-frontal
-seed: 1400000
-runs_per_scenario: 1
-duration_s: 9
-planner: {name: expert}
-controller: {name: mpc}
-scenarios:
+STRAIGHT_TRUCK_DRIFT_IN = FRONTAL_DRAW + """\
   - id: vfr-0054-frontal-drift_in-straight
     type: frontal
     world: {layout: straight, lanes: 1, lane_width_m: 3.15, length_m: 300.0}
@@ -544,14 +536,7 @@ def test_a_way_back_leaves_the_oncoming_lane_smoothly_once_past():
     assert np.abs(np.diff(out, 2)).max() < 1e-3                            # no kink where it turns back
 
 
-ONE_LANE_PASS_BEFORE_THE_BUS = """\
-name: val-frontal
-seed: 1400000
-runs_per_scenario: 1
-duration_s: 9
-planner: {name: expert}
-controller: {name: mpc}
-scenarios:
+ONE_LANE_PASS_BEFORE_THE_BUS = FRONTAL_DRAW + """\
   - id: vfr-0042-frontal-in_lane-straight
     type: frontal
     world: {layout: straight, lanes: 1, lane_width_m: 3.35, length_m: 300.0}

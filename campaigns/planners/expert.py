@@ -40,7 +40,6 @@ runner). Each call:
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -298,11 +297,12 @@ class ExpertPlanner:
                 float(np.clip(accel, *c.accel_range)))
 
     def _recent_turn(self, actor_id: int, frame: RouteFrame, lanes: RoadLanes,
-                     opens_right: Callable[[float], bool] | None = None) -> float | None:
+                     bounds: np.ndarray | None = None, ego2world: np.ndarray | None = None) -> float | None:
         """The yaw rate (rad/s, relative to the road) over an actor's last two samples, where
         it is in an oncoming lane, heading against the route and turning toward the ego's
         side at turn_yaw_rate or more, or at turn_onset_yaw_rate or more where a road opens
-        off the ego's right near its station (opens_right(s), _road_opens_right); else None."""
+        off the ego's right near its station (_road_opens_right, from the road boundaries
+        bounds (M, 2, 2) world and the ego's pose ego2world); else None."""
         moving = self._moving_samples(actor_id)
         if moving is None:
             return None
@@ -315,7 +315,8 @@ class ExpertPlanner:
         # Heading -x along the road, a turn toward the ego's side (decreasing l) is a left turn.
         if rate >= self.cfg.turn_yaw_rate:
             return rate
-        if rate >= self.cfg.turn_onset_yaw_rate and opens_right is not None and opens_right(float(s[-1])):
+        if rate >= self.cfg.turn_onset_yaw_rate and ego2world is not None and \
+                self._road_opens_right(frame, float(s[-1]), lanes, bounds, ego2world):
             return rate
         return None
 
@@ -377,7 +378,8 @@ class ExpertPlanner:
         xy = xy0 + np.concatenate([np.zeros((1, 2)), np.cumsum(0.5 * (vel[1:] + vel[:-1]) * dt, axis=0)])
         return xy[::sub], psi[::sub]
 
-    def _actor_tracks(self, obs: Observation, frame: RouteFrame) -> dict[str, np.ndarray] | None:
+    def _actor_tracks(self, obs: Observation, frame: RouteFrame,
+                      bounds: np.ndarray | None = None) -> dict[str, np.ndarray] | None:
         """Route-frame tracks over the horizon: s, l (R, K), half extents along/across the
         route (R, K), speed along the route (R, K), the actor each row is (R,), whether it
         is a likely track (R,) and what overlapping it costs if not (R,, m/s^2 of braking);
@@ -386,7 +388,8 @@ class ExpertPlanner:
         the lane changes (_lane_changes). A careful driver keeps clear of the likely tracks,
         and of the unlikely ones where that costs little: an actor seen turning or slowing
         likely goes on doing so, less likely on a straight line at its speed; a car moving
-        across the lanes likely ends in the lane it enters."""
+        across the lanes likely ends in the lane it enters. bounds: the road boundaries
+        (_boundaries; read from obs if not given), where a road opens off the ego's right."""
         c = self.cfg
         gt = obs.ground_truth
         if gt is None or len(gt.ids) == 0:
@@ -407,16 +410,12 @@ class ExpertPlanner:
         rows_xy, rows_psi = list(xy), list(psi)
         speed = np.hypot(*np.asarray(gt.velocities, dtype=float).T)
         lanes = road_lanes(obs)
-        bounds: list[np.ndarray | None] = []   # the road boundaries, read once a turn needs them
-
-        def opens_right(s_actor: float) -> bool:
-            if not bounds:
-                bounds.append(self._boundaries(obs))
-            return self._road_opens_right(frame, s_actor, lanes, bounds[0], obs.ego2world)
+        if bounds is None:
+            bounds = self._boundaries(obs)
         for n, actor_id in enumerate(np.asarray(gt.ids).tolist()):
             hypotheses, keeps_likely = self._hypotheses(self._manoeuvre(int(actor_id), frame))
             if not hypotheses:
-                turn = self._recent_turn(int(actor_id), frame, lanes, opens_right)
+                turn = self._recent_turn(int(actor_id), frame, lanes, bounds, obs.ego2world)
                 if turn is not None:
                     hypotheses = [(min(turn, c.max_yaw_rate), 0.0)]
                     v = max(float(speed[n]), 1e-3)
@@ -850,8 +849,8 @@ class ExpertPlanner:
         self._remember(observation)
         lanes = road_lanes(observation)
         self._count_oncoming(float(observation.timestamp), l0, lanes.centre_line_l)
-        tracks = self._actor_tracks(observation, frame)
         bounds = self._boundaries(observation)
+        tracks = self._actor_tracks(observation, frame, bounds)
         a0 = self._planned_accel(float(observation.timestamp))
         s_prof = self._profiles(v0, cruise, self._speed_limit(frame, s0, cruise), s0, a0)   # (O, T+1)
         v_ref = max(v0, cruise, 3.0)
