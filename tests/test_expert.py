@@ -16,7 +16,7 @@ import pytest
 from bridgead.interface import PLAN_DT, T_MOT, Command, EgoState, GroundTruth, Observation
 from campaigns.jobs import plan_jobs
 from campaigns.observation import route_ahead
-from campaigns.planners.expert import ExpertConfig, ExpertPlanner
+from campaigns.planners.expert import ExpertConfig, ExpertPlanner, _quintic, _route_curvature
 from campaigns.planners.route_frame import RouteFrame
 from campaigns.runner import RunOptions, execute_run
 from campaigns.schema import parse_campaign
@@ -859,3 +859,31 @@ def test_the_time_beyond_the_centre_line_is_counted_between_plans():
     assert expert._oncoming_s == pytest.approx(0.25 + 1.0 + 0.35)
     expert._count_oncoming(0.0, 3.0, 1.75)
     assert expert._oncoming_s == 0.0
+
+
+def test_the_conflict_geometry_shared_by_a_plans_candidates_changes_no_answer():
+    """A plan measures the path-independent part of its conflicts once (_conflict_geometry)
+    and hands it to every candidate: each answer, tangent costs on a bend included, equals
+    the one measured afresh, whatever candidates ran before on the same geometry."""
+    route = make_curve().routes["straight"]     # the curve world's one route, a bend
+    expert = ExpertPlanner()
+    s_prof = expert._profiles(11.0, 11.0)
+    costs = []
+    for speed in (6.0, 0.0):                     # an oncoming car; a standing one (tangent costs)
+        obs = _oncoming_observation(route, 0.0, 60.0, 0.0, speed, ego_speed=11.0)
+        frame = RouteFrame(obs.route)
+        tracks = expert._actor_tracks(obs, frame)
+        curvature = _route_curvature(frame, signed=True)
+        shared = expert._conflict_geometry(s_prof, 0.0, tracks)
+        for lt in (0.0, 3.5, -2.0, 1.0):
+            def lpath(s, lt=lt):
+                return _quintic(s, 0.0, 0.0, 0.0, lt, 30.0)
+            for margin in (None, expert.cfg.tight_lat_margin):
+                fresh = expert._first_conflict(s_prof, lpath, 0.0, tracks, curvature, lat_margin=margin)
+                reused = expert._first_conflict(s_prof, lpath, 0.0, tracks, curvature, lat_margin=margin,
+                                                geometry=shared)
+                assert all(np.array_equal(a, b) for a, b in zip(fresh, reused, strict=True))
+                costs.append(fresh)
+    # not vacuous: some paths meet the car, some are clear, some pay a tangent cost
+    assert any((first >= 0).any() for first, _ in costs) and any((first < 0).any() for first, _ in costs)
+    assert any((extra > 0).any() for _, extra in costs)

@@ -62,6 +62,25 @@ class Bottleneck(nn.Module):
         return self.relu(out + identity)
 
 
+class StemMaxPool(nn.Module):
+    """nn.MaxPool2d(3, 2, 1), the ResNet stem's pool. Without autograd it runs as two
+    passes of three-way maxima over strided views (rows, then columns), which give the same
+    values (a max is exact; -inf padding as the pool's), several times faster on CPU than
+    PyTorch's eager pool, which also computes the argmax indices (docs/campaigns.md,
+    Performance). With autograd on it is the pool itself: its gradient goes to one
+    element of a tie, a maximum's would be split."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:         # (N, C, H, W) -> (N, C, Ho, Wo)
+        if torch.is_grad_enabled():
+            return F.max_pool2d(x, 3, 2, 1)
+        h_out, w_out = (x.shape[-2] - 1) // 2 + 1, (x.shape[-1] - 1) // 2 + 1
+        p = F.pad(x, (1, 1, 1, 1), value=float("-inf"))            # (N, C, H + 2, W + 2)
+        cols = torch.maximum(torch.maximum(p[..., 0:2 * w_out:2], p[..., 1:2 * w_out + 1:2]),
+                             p[..., 2:2 * w_out + 2:2])              # (N, C, H + 2, Wo)
+        return torch.maximum(torch.maximum(cols[..., 0:2 * h_out:2, :], cols[..., 1:2 * h_out + 1:2, :]),
+                             cols[..., 2:2 * h_out + 2:2, :])
+
+
 class ResNet(nn.Module):
     """ResNet without the classifier; returns the four stage outputs (strides 4, 8, 16, 32)."""
 
@@ -71,7 +90,7 @@ class ResNet(nn.Module):
         self.conv1 = nn.Conv2d(3, stem_width, 7, 2, 3, bias=False)
         self.bn1 = nn.BatchNorm2d(stem_width)
         self.relu = nn.ReLU(inplace=True)
-        self.maxpool = nn.MaxPool2d(3, 2, 1)
+        self.maxpool = StemMaxPool()
         cin = stem_width
         self.out_channels: list[int] = []
         for i, (n, w) in enumerate(zip(layers, widths, strict=True)):

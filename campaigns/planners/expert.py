@@ -48,6 +48,7 @@ from bridgead.interface import PLAN_DT, T_MOT, Observation, Plan, RoadLanes
 from campaigns.metrics import ONCOMING_TOLERANCE_S, ONCOMING_VIOLATION_S
 from campaigns.planners.common import PLAN_TIMES, ego_pose, ego_to_world, world_to_ego
 from campaigns.planners.lanes import lane_targets, road_follow_reach, road_lanes
+from campaigns.planners.numeric import clip
 from campaigns.planners.route_frame import RouteFrame
 from controllers.interface import wrap_angle
 
@@ -176,7 +177,7 @@ def _quintic(s: np.ndarray, s0: float, l0: float, dl0: float, lt: float, length:
     continuous from one plan to the next (a profile restarted with none makes a step in the
     steering every plan, which the passengers feel as lateral jerk)."""
     s = np.asarray(s, dtype=float)
-    u = np.clip((s - s0) / length, 0.0, 1.0)
+    u = clip((s - s0) / length, 0.0, 1.0)
     # Quintic Hermite basis in u with derivatives scaled by length, in Horner form (the
     # planner evaluates it on every option's footprint: tens of thousands of points a plan):
     # h5 = 10u^3 - 15u^4 + 6u^5 (h0 = 1 - h5), h1 = u - 6u^3 + 8u^4 - 3u^5,
@@ -293,8 +294,8 @@ class ExpertPlanner:
         relative = np.unwrap(arr[:, 3] - frame.smooth_heading(s))
         yaw_rate = float(np.polyfit(arr[:, 0], relative, 1)[0])
         accel = float(np.polyfit(arr[:, 0], arr[:, 4], 1)[0])
-        return (float(np.clip(yaw_rate, -c.max_yaw_rate, c.max_yaw_rate)),
-                float(np.clip(accel, *c.accel_range)))
+        return (float(clip(yaw_rate, -c.max_yaw_rate, c.max_yaw_rate)),
+                float(clip(accel, *c.accel_range)))
 
     def _recent_turn(self, actor_id: int, frame: RouteFrame, lanes: RoadLanes,
                      bounds: np.ndarray | None = None, ego2world: np.ndarray | None = None) -> float | None:
@@ -371,9 +372,9 @@ class ExpertPlanner:
         sub = 5                                                            # integration steps per PLAN_DT
         dt = PLAN_DT / sub
         t = np.arange(T_MOT * sub + 1) * dt
-        psi = yaw0 + np.clip(yaw_rate * t, min(0.0, -c.max_turn_to_road - off_road_axis),
+        psi = yaw0 + clip(yaw_rate * t, min(0.0, -c.max_turn_to_road - off_road_axis),
                              max(0.0, c.max_turn_to_road - off_road_axis))
-        v = np.clip(v0 + accel * t, 0.0, v0 + c.max_speed_gain)
+        v = clip(v0 + accel * t, 0.0, v0 + c.max_speed_gain)
         vel = v[:, None] * np.stack([np.cos(psi), np.sin(psi)], axis=1)
         xy = xy0 + np.concatenate([np.zeros((1, 2)), np.cumsum(0.5 * (vel[1:] + vel[:-1]) * dt, axis=0)])
         return xy[::sub], psi[::sub]
@@ -674,7 +675,7 @@ class ExpertPlanner:
         """Distance (P,) from points (P, 2) to the nearest of segments (M, 2, 2)."""
         a, b = segs[None, :, 0], segs[None, :, 1]
         ab = b - a
-        t = np.clip(np.sum((p[:, None] - a) * ab, axis=-1) / np.maximum(np.sum(ab * ab, axis=-1), 1e-9), 0, 1)
+        t = clip(np.sum((p[:, None] - a) * ab, axis=-1) / np.maximum(np.sum(ab * ab, axis=-1), 1e-9), 0, 1)
         d = np.linalg.norm(p[:, None] - (a + t[..., None] * ab), axis=-1)
         return d.min(axis=1)
 
@@ -730,30 +731,34 @@ class ExpertPlanner:
         out = np.zeros((len(dec), n + 1))
         v = np.full(len(dec), v0)
         s = np.zeros_like(v)
-        a_prev = float(np.clip(a0, -c.decels[4], c.max_accel))
+        a_prev = float(clip(a0, -c.decels[4], c.max_accel))
         a_soft = np.full(len(dec), a_prev)        # the jerk-limited options' acceleration
+        # Loop invariants (the loop runs horizon_s / dt times a plan).
+        cruising, neg_dec, step = dec == 0.0, -dec, c.brake_jerk * c.dt
+        if limit is not None:
+            # Stations of a bend ahead only: where the limit is the cruise speed, reaching it
+            # early is no excess (that constraint held a car slowed for a crossing road user
+            # to ~0.2 m/s^2 of acceleration, the far end of the route setting it).
+            bend = limit[1] < cruise - 1e-6
+            limit_sq = np.minimum(limit[1], cruise) ** 2
         for k in range(n):
             target = cruise if limit is None else min(cruise, float(np.interp(s0 + s[0], *limit)))
             a_cruise = c.cruise_gain * (target - v[0])
             if limit is not None:
                 d = limit[0] - (s0 + s[0])
-                # Stations of a bend ahead only: where the limit is the cruise speed, reaching it
-                # early is no excess (that constraint held a car slowed for a crossing road user
-                # to ~0.2 m/s^2 of acceleration, the far end of the route setting it).
-                ahead = (d > 1.0) & (limit[1] < cruise - 1e-6)
+                ahead = (d > 1.0) & bend
                 if ahead.any():
-                    need = (np.minimum(limit[1][ahead], cruise) ** 2 - v[0] ** 2) / (2 * d[ahead])
+                    need = (limit_sq[ahead] - v[0] ** 2) / (2 * d[ahead])
                     a_cruise = min(a_cruise, float(need.min()))
-            a_cruise = float(np.clip(a_cruise, -c.decels[4], c.max_accel))
-            a_cruise = float(np.clip(a_cruise, a_prev - c.cruise_jerk * c.dt, a_prev + c.cruise_jerk * c.dt))
+            a_cruise = float(clip(a_cruise, -c.decels[4], c.max_accel))
+            a_cruise = float(clip(a_cruise, a_prev - c.cruise_jerk * c.dt, a_prev + c.cruise_jerk * c.dt))
             a_prev = a_cruise
-            a = np.where(dec == 0.0, a_cruise, -dec)
+            a = np.where(cruising, a_cruise, neg_dec)
             # A jerk-limited option sets in and eases off at brake_jerk: toward its
             # deceleration, and no harder than lets it come back to 0 by the time it reaches
             # its speed (a standstill included).
             landing = -np.sqrt(2.0 * c.brake_jerk * np.maximum(v - floor, 0.0))
-            step = c.brake_jerk * c.dt
-            a_soft = np.clip(np.maximum(-dec, landing), a_soft - step, a_soft + step)
+            a_soft = clip(np.maximum(neg_dec, landing), a_soft - step, a_soft + step)
             a = np.where(soft, a_soft, a)
             v_new = np.maximum(v + a * c.dt, np.minimum(floor, v))
             s = s + 0.5 * (v + v_new) * c.dt
@@ -761,20 +766,13 @@ class ExpertPlanner:
             out[:, k + 1] = s
         return out
 
-    def _first_conflict(self, s_prof: np.ndarray, lpath, s0: float, tracks: dict[str, np.ndarray] | None,
-                        curvature: tuple[np.ndarray, np.ndarray] | None = None,
-                        lat_margin: float | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """Per profile (O,), the first time index of a footprint overlap with a likely track
-        (tracks["likely"]), or -1; and the extra cost of the less likely tracks it overlaps
-        (the largest of their tracks["unlikely_cost"], 0 for none) or, given the route's
-        signed curvature (_route_curvature), of a tangent that meets a standing actor. The
-        footprint keeps lat_margin beside the actors that show no manoeuvre (tracks["steady"];
-        default: the config's lat_margin beside every actor): how a manoeuvring one goes on
-        is less certain."""
-        o, t1 = s_prof.shape
-        if tracks is None:
-            return np.full(o, -1), np.zeros(o)
+    def _conflict_geometry(self, s_prof: np.ndarray, s0: float, tracks: dict[str, np.ndarray]
+                           ) -> dict[str, np.ndarray]:
+        """What _first_conflict measures that does not depend on the lateral path: the
+        tracks at the profiles' times, the ego's stations and speeds, the longitudinal gaps
+        and the stations beside each actor. A plan computes it once for all its candidates."""
         c = self.cfg
+        t1 = s_prof.shape[1]
         times = np.arange(t1) * c.dt
         k = np.arange(tracks["s"].shape[1]) * PLAN_DT
         # (N, T) per key
@@ -784,18 +782,40 @@ class ExpertPlanner:
         front, rear = c.ego_length - c.rear_overhang, c.rear_overhang
         centre = s_ego + (front - rear) / 2                                   # (O, T)
         v_ego = np.gradient(s_prof, c.dt, axis=1)                             # (O, T)
-        sa, la = interp["s"][None], interp["l"][None]                         # (1, N, T)
+        sa = interp["s"][None]                                                # (1, N, T)
         closing = np.maximum(v_ego[:, None, :] - interp["v_along"][None], 0.0)
         ahead = sa >= centre[:, None, :]
         gap_lon = np.abs(sa - centre[:, None, :]) - c.ego_length / 2 - interp["along"][None]
-        s_near = np.clip(sa, (s_ego - rear)[:, None, :], (s_ego + front)[:, None, :])
-        gap_lat = np.abs(la - lpath(s_near)) - c.ego_width / 2 - interp["across"][None]
+        s_near = clip(sa, (s_ego - rear)[:, None, :], (s_ego + front)[:, None, :])
+        return {"interp": interp, "centre": centre, "v_ego": v_ego, "closing": closing, "ahead": ahead,
+                "gap_lon": gap_lon, "s_near": s_near}
+
+    def _first_conflict(self, s_prof: np.ndarray, lpath, s0: float, tracks: dict[str, np.ndarray] | None,
+                        curvature: tuple[np.ndarray, np.ndarray] | None = None,
+                        lat_margin: float | None = None,
+                        geometry: dict[str, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Per profile (O,), the first time index of a footprint overlap with a likely track
+        (tracks["likely"]), or -1; and the extra cost of the less likely tracks it overlaps
+        (the largest of their tracks["unlikely_cost"], 0 for none) or, given the route's
+        signed curvature (_route_curvature), of a tangent that meets a standing actor. The
+        footprint keeps lat_margin beside the actors that show no manoeuvre (tracks["steady"];
+        default: the config's lat_margin beside every actor): how a manoeuvring one goes on
+        is less certain. geometry: _conflict_geometry of these profiles and tracks, if the
+        caller has it."""
+        o = s_prof.shape[0]
+        if tracks is None:
+            return np.full(o, -1), np.zeros(o)
+        c = self.cfg
+        g = geometry if geometry is not None else self._conflict_geometry(s_prof, s0, tracks)
+        interp, v_ego, ahead, gap_lon = g["interp"], g["v_ego"], g["ahead"], g["gap_lon"]
+        la = interp["l"][None]                                                # (1, N, T)
+        gap_lat = np.abs(la - lpath(g["s_near"])) - c.ego_width / 2 - interp["across"][None]
         # Passing: keep a lateral margin while beside or close. Following: an actor in the
         # ego's path ahead needs a distance that grows with the closing speed.
         margin = c.lat_margin if lat_margin is None else \
             np.where(tracks["steady"], lat_margin, c.lat_margin)[None, :, None]
         passing = (gap_lon < c.lon_margin) & (gap_lat < margin)
-        following = ahead & (gap_lat < 0.2) & (gap_lon < c.follow_margin + c.headway_s * closing)
+        following = ahead & (gap_lat < 0.2) & (gap_lon < c.follow_margin + c.headway_s * g["closing"])
         overlap = passing | following
         # Standing still in the path of an oncoming actor is no refuge, however far beyond
         # the horizon it meets the car: the stop counts as meeting it at the horizon's end.
@@ -807,13 +827,27 @@ class ExpertPlanner:
         crossed = overlap.any(axis=2)                                         # (O, N)
         extra = (crossed * tracks["unlikely_cost"][None]).max(axis=1)         # (O,)
         if curvature is not None:   # a cost, not a conflict: it must never stall the car
-            tangent = self._tangent_conflict(curvature, centre, v_ego, lpath, sa, la, interp["across"][None],
-                                             gap_lon, np.abs(interp["v_along"][None]) < 0.5)
+            tangent = self._tangent_conflict(curvature, lpath, g)
             extra = np.maximum(extra, c.tangent_cost * tangent[:, tracks["likely"]].any(axis=(1, 2)))
         return first, extra
 
-    def _tangent_conflict(self, curvature, centre, v_ego, lpath, sa, la, across, gap_lon, standing
-                          ) -> np.ndarray:
+    def _tangent_geometry(self, curvature: tuple[np.ndarray, np.ndarray], g: dict[str, np.ndarray]
+                          ) -> dict[str, np.ndarray]:
+        """What _tangent_conflict measures that does not depend on the lateral path, from the
+        route's signed curvature and the _conflict_geometry g (stored in g, once per plan)."""
+        if "tangent" not in g:
+            c = self.cfg
+            mid, kappa = curvature                                             # the route's, signed
+            centre, interp = g["centre"], g["interp"]
+            k_ego = np.interp(centre, mid, kappa)[:, None, :]                   # (O, 1, T) 1/m
+            d = interp["s"][None] - centre[:, None, :]                          # (O, N, T) m ahead
+            standing = np.abs(interp["v_along"][None]) < 0.5                    # (1, N, T)
+            reach = (d > 0) & (g["gap_lon"] < g["v_ego"][:, None, :] * c.ttc_horizon_s)
+            g["tangent"] = {"d": d, "bend": 0.5 * k_ego * d**2, "candidates": standing & reach,
+                            "behind": centre - 0.5, "before": centre + 0.5}
+        return g["tangent"]
+
+    def _tangent_conflict(self, curvature, lpath, g: dict[str, np.ndarray]) -> np.ndarray:
         """(O, N, T) bool: a standing actor ahead within ttc_horizon_s that the car's straight
         tangent would run into (an option that does costs tangent_cost). In route coordinates
         the tangent at the car's centre is l(d) = l + l' d - curvature d^2 / 2 at a distance d
@@ -822,15 +856,14 @@ class ExpertPlanner:
         the ego on at its velocity) fails a car that passes a stopped one with the lateral
         margin alone there; a careful driver passes wider or slower."""
         c = self.cfg
-        mid, kappa = curvature                                             # the route's, signed
-        k_ego = np.interp(centre, mid, kappa)[:, None, :]                   # (O, 1, T) 1/m
+        tg = self._tangent_geometry(curvature, g)
+        centre, interp = g["centre"], g["interp"]
         l_ego = lpath(centre)[:, None, :]                                   # (O, 1, T) m
-        slope = (lpath(centre + 0.5) - lpath(centre - 0.5))[:, None, :]     # (O, 1, T) dl/ds over 1 m
-        d = sa - centre[:, None, :]                                         # (O, N, T) m ahead
-        l_tangent = l_ego + slope * d - 0.5 * k_ego * d**2
-        gap = np.abs(la - l_tangent) - c.ego_width / 2 - across
-        reach = (d > 0) & (gap_lon < v_ego[:, None, :] * c.ttc_horizon_s)
-        return standing & reach & (gap < c.tangent_margin)
+        slope = (lpath(tg["before"]) - lpath(tg["behind"]))[:, None, :]     # (O, 1, T) dl/ds over 1 m
+        d = tg["d"]
+        l_tangent = l_ego + slope * d - tg["bend"]
+        gap = np.abs(interp["l"][None] - l_tangent) - c.ego_width / 2 - interp["across"][None]
+        return tg["candidates"] & (gap < c.tangent_margin)
 
     # ------------------------------------------------------------------ plan
     def plan(self, observation: Observation) -> Plan:
@@ -855,6 +888,7 @@ class ExpertPlanner:
         s_prof = self._profiles(v0, cruise, self._speed_limit(frame, s0, cruise), s0, a0)   # (O, T+1)
         v_ref = max(v0, cruise, 3.0)
         option_costs = self._options(v0, a0)[3]
+        geometry = None if tracks is None else self._conflict_geometry(s_prof, s0, tracks)
 
         def candidate(lt: float, length: float, evasive: bool,
                       back: tuple[float, float, float] | None = None):
@@ -868,12 +902,13 @@ class ExpertPlanner:
                 pts = frame.position(ss, lpath(ss))
                 if self._too_close(pts, bounds, c.ego_width / 2 + c.boundary_clearance):
                     return None
-            first, unlikely_extra = self._first_conflict(s_prof, lpath, s0, tracks, curvature)
+            first, unlikely_extra = self._first_conflict(s_prof, lpath, s0, tracks, curvature,
+                                                         geometry=geometry)
             free = np.flatnonzero(first < 0)
             tight = 0.0
             if not free.size:   # no option keeps the margin: one that keeps a tight one
                 first_t, extra_t = self._first_conflict(s_prof, lpath, s0, tracks, curvature,
-                                                        lat_margin=c.tight_lat_margin)
+                                                        lat_margin=c.tight_lat_margin, geometry=geometry)
                 if (first_t < 0).any():
                     first, unlikely_extra, tight = first_t, extra_t, c.tight_cost
                     free = np.flatnonzero(first < 0)
@@ -922,7 +957,7 @@ class ExpertPlanner:
                 # Mid-manoeuvre the profile starts sloped: a length beyond 2.5 |dl| / |slope|
                 # would overshoot the target lane (Hermite quintic), so shorten it.
                 if dl0 * (lt - l0) > 1e-6:
-                    length = float(np.clip(2.5 * abs(lt - l0) / abs(dl0), c.min_change_m, length))
+                    length = float(clip(2.5 * abs(lt - l0) / abs(dl0), c.min_change_m, length))
                 candidates.append(candidate(lt, length, evasive))
         candidates = [x for x in candidates if x is not None]
         # Beyond the centre line, a way back to the own lane once past the threat (what a
@@ -998,6 +1033,6 @@ class ExpertPlanner:
         h = 0.25
         l_m, l_c, l_p = _lateral_path(np.array([s0 - h, s0, s0 + h]), s_anchor, l0, dl0, lt, length, ddl0,
                                       back)
-        slope = float(np.clip((l_p - l_m) / (2 * h), -0.3, 0.3))
-        curvature = float(np.clip((l_p - 2 * l_c + l_m) / h**2, -0.05, 0.05))
+        slope = float(clip((l_p - l_m) / (2 * h), -0.3, 0.3))
+        curvature = float(clip((l_p - 2 * l_c + l_m) / h**2, -0.05, 0.05))
         return slope, curvature

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from campaigns.planners.numeric import clip
+
 
 class RouteFrame:
     def __init__(self, points: np.ndarray):
@@ -34,7 +36,7 @@ class RouteFrame:
         flat = q.reshape(-1, 2)                              # (Q, 2)
         rel = flat[:, None, :] - self.points[None, :-1, :]   # (Q, P-1, 2)
         along = np.einsum("qpk,pk->qp", rel, self._dir)      # (Q, P-1)
-        t = np.clip(along, 0.0, self._len[None, :])
+        t = clip(along, 0.0, self._len[None, :])
         closest = self.points[None, :-1, :] + t[..., None] * self._dir[None]
         d2 = np.sum((flat[:, None, :] - closest) ** 2, axis=-1)
         i = np.argmin(d2, axis=1)                            # (Q,)
@@ -42,7 +44,7 @@ class RouteFrame:
         last = len(self._len) - 1
         # Clamp inside interior segments; let the first and last extend.
         a = np.where((i == 0) & (a < 0), a, np.where((i == last) & (a > self._len[i]), a,
-                                                     np.clip(a, 0.0, self._len[i])))
+                                                     clip(a, 0.0, self._len[i])))
         d = self._dir[i]
         r = rel[np.arange(len(i)), i]
         lat = d[:, 0] * r[:, 1] - d[:, 1] * r[:, 0]
@@ -50,7 +52,7 @@ class RouteFrame:
         return s.reshape(q.shape[:-1]), lat.reshape(q.shape[:-1])
 
     def _locate(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        i = np.clip(np.searchsorted(self.s, s, side="right") - 1, 0, len(self._len) - 1)
+        i = clip(np.searchsorted(self.s, s, side="right") - 1, 0, len(self._len) - 1)
         return i, s - self.s[i]
 
     def heading(self, s: np.ndarray | float) -> np.ndarray:
@@ -75,11 +77,11 @@ class RouteFrame:
         base = self.points[i] + ds[..., None] * d
         # Normal blended towards the next/previous segment near vertices, so that offset
         # paths do not kink at polyline corners.
-        frac = np.clip(ds / self._len[i], 0.0, 1.0)
+        frac = clip(ds / self._len[i], 0.0, 1.0)
         nxt = self._dir[np.minimum(i + 1, len(self._len) - 1)]
         prv = self._dir[np.maximum(i - 1, 0)]
-        w_next = np.clip(frac - 0.5, 0.0, 0.5)[..., None]
-        w_prev = np.clip(0.5 - frac, 0.0, 0.5)[..., None]
+        w_next = clip(frac - 0.5, 0.0, 0.5)[..., None]
+        w_prev = clip(0.5 - frac, 0.0, 0.5)[..., None]
         blend = d + w_next * (nxt - d) + w_prev * (prv - d)
         blend = blend / np.linalg.norm(blend, axis=-1, keepdims=True)
         normal = np.stack([-blend[..., 1], blend[..., 0]], axis=-1)
