@@ -137,7 +137,7 @@ class BridgeADPlanner:
         else:
             groups = [t[None] for t in images]
         for batch in groups:
-            x = batch.float() / 255.0
+            x = batch.to(torch.float32, copy=True).div_(255.0)   # one float buffer, not two
             if (x.shape[-1], x.shape[-2]) != dst:
                 x = F.interpolate(x, size=(dst[1], dst[0]), mode="bilinear", align_corners=False,
                                   antialias=True)

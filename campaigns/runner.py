@@ -161,6 +161,7 @@ class _RunMetrics(LoopHooks):
         self.score_samples: list[tuple[float, float, float]] = []   # 10 Hz (t, vx, yaw rate)
         self.next_score_t = 0.0
         self._actors: tuple[float, list] | None = None    # (world time, world.actor_states() then)
+        self.ego_reach = 0.5 * math.hypot(world.params.length, world.params.width)   # centre to corner, m
 
     def actor_states(self) -> list:
         """world.actor_states() now, read once per world time: a control step's gap and
@@ -184,15 +185,16 @@ class _RunMetrics(LoopHooks):
         self.vels.append(state.velocity_world)
         res.max_lateral_offset = max(res.max_lateral_offset, abs(float(l_route)))
         res.max_lat_accel = max(res.max_lat_accel, abs(state.vx * state.yaw_rate))
-        if self.world.is_offroad():
-            res.offroad_steps += 1
         footprint = np.asarray(self.world.ego_footprint(), dtype=float)
-        _, l_centre = self.route.local_coordinates(footprint.mean(axis=0))
+        if self.world.is_offroad(footprint):
+            res.offroad_steps += 1
+        centre = footprint.mean(axis=0)
+        _, l_centre = self.route.local_coordinates(centre)
         if l_centre > self.centre_line_l:
             res.oncoming_steps += 1
         if self.target_id is not None:
             res.min_target_distance = _target_gap(footprint, self.actor_states(), self.target_id,
-                                                  res.min_target_distance)
+                                                  res.min_target_distance, (centre, self.ego_reach))
         if t >= self.next_score_t - 1e-9:
             self.next_score_t = t + SCORE_DT
             self.score_samples.append((t, state.vx, state.yaw_rate))
@@ -339,11 +341,24 @@ def simulate(campaign: Campaign, scenario: ScenarioSpec, draw: Draw, planner, de
         world.close()
 
 
-def _target_gap(footprint: np.ndarray, actors, target_id: int, best: float | None) -> float | None:
+# m: a gap bound must exceed the best gap by this much before the gap is left unmeasured
+# (far above the measured gap's rounding, so the minimum is bitwise the measured one's).
+_GAP_BOUND_SLACK_M = 1e-6
+
+
+def _target_gap(footprint: np.ndarray, actors, target_id: int, best: float | None,
+                reach: tuple[np.ndarray, float] | None = None) -> float | None:
     """The smaller of `best` and the gap, m, between the ego's footprint (4, 2) and the
-    target's (among `actors`, the world's actor_states() now)."""
+    target's (among `actors`, the world's actor_states() now). reach: the footprint's centre
+    (2,) and its distance to a corner, m; with it the gap is measured only where it may be
+    below `best` (two rectangles are no closer than their centres less both such reaches)."""
     for a in actors:
         if a.actor_id == target_id:
+            if best is not None and reach is not None:
+                (cx, cy), r = reach
+                bound = math.hypot(a.x - cx, a.y - cy) - r - 0.5 * math.hypot(a.length, a.width)
+                if bound > best + _GAP_BOUND_SLACK_M:
+                    return best
             gap = corners_distance(footprint, rectangle(a.x, a.y, a.length, a.width, a.yaw))
             return gap if best is None else min(best, gap)
     return best

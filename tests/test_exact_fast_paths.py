@@ -44,3 +44,29 @@ def test_clip_is_np_clip_signed_zeros_and_nan_included():
             assert np.array_equal(clip(v, lo, hi), np.clip(v, lo, hi), equal_nan=True)
             assert np.signbit(clip(v, lo, hi)) == np.signbit(np.clip(v, lo, hi))
     assert np.signbit(clip(-0.0, 0.0, 1.0)) and not np.signbit(np.minimum(np.maximum(-0.0, 0.0), 1.0))
+
+
+def test_the_target_gap_bound_never_changes_the_least_gap(monkeypatch):
+    """_target_gap leaves a gap unmeasured only where its centre-distance bound shows it
+    cannot beat the best so far: over a sweep of poses (touching, near, far, rotated) the
+    running minimum is bitwise the one of measuring every gap."""
+    from types import SimpleNamespace
+
+    import campaigns.runner as runner
+    from bridgead.planar import rectangle
+
+    measured = []
+    exact = runner.corners_distance
+    monkeypatch.setattr(runner, "corners_distance", lambda a, b: measured.append(1) or exact(a, b))
+    ego_len, ego_wid = 4.7, 1.9
+    footprint = rectangle(0.0, 0.0, ego_len, ego_wid, 0.0)
+    reach = (footprint.mean(axis=0), 0.5 * float(np.hypot(ego_len, ego_wid)))
+    rng = np.random.default_rng(0)
+    best_all, best_bound, n = None, None, 400
+    for _ in range(n):
+        x, y = rng.uniform(-12, 12), rng.uniform(-6, 6)
+        actor = SimpleNamespace(actor_id=1, x=x, y=y, length=4.5, width=1.8, yaw=rng.uniform(-np.pi, np.pi))
+        best_all = runner._target_gap(footprint, [actor], 1, best_all)
+        best_bound = runner._target_gap(footprint, [actor], 1, best_bound, reach)
+        assert best_bound == best_all
+    assert len(measured) < 2 * n - 100 and best_all == 0.0   # the bound skipped; some poses overlapped

@@ -382,10 +382,11 @@ class Car:
         # in the order the formula evaluates them
         return self._roll_k * math.tanh(v_long / 0.5) + self._drag_k * v_long * abs(v_long)
 
-    def after_step(self, dt: float) -> None:
-        """Update the filtered longitudinal acceleration (time constant 50 ms)."""
+    def after_step(self, dt: float, velocity: tuple[float, float] | None = None) -> None:
+        """Update the filtered longitudinal acceleration (time constant 50 ms). velocity:
+        the world (vx, vy) m/s after the step, if the caller has read it."""
         alpha = self._constants_for(dt)[2]
-        vx, vy = self._vel_view.tolist()
+        vx, vy = self._vel_view.tolist() if velocity is None else velocity
         prev_x, prev_y = self._prev_v
         ax_w, ay_w = (vx - prev_x) / dt, (vy - prev_y) / dt
         self._prev_v = (vx, vy)

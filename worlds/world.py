@@ -358,9 +358,15 @@ class World:
                     break
         v_before = car._vel_view.tolist() if scan else None   # (vx, vy) m/s, world, before the step
         mujoco.mj_step(self.model, d)  # contacts use the actors' poses at t
-        self._check_divergence(t)
-        self._move_actors(d.time)      # actors (and the next step's contacts) at the new time
-        car.after_step(self.dt)
+        t_new = d.time
+        vx, vy = car._vel_view.tolist()                       # read once for the check and the car
+        # The divergence check's fast path inline (it runs every step): a finite, sane speed
+        # and a time that advanced with no instability warning.
+        if not (math.isfinite(vx + vy) and abs(vx) < 200.0 and abs(vy) < 200.0 and t_new > t
+                and not any(self._unstable_counts.tolist())):
+            self._check_divergence(t)
+        self._move_actors(t_new)       # actors (and the next step's contacts) at the new time
+        car.after_step(self.dt, (vx, vy))
         if scan and d.ncon and (self._gate == "near" or self._sensordata[self._touch] > 0):
             hit = self.contacts.first_ego_actor_contact(d)
             if hit is not None:
@@ -445,9 +451,11 @@ class World:
         T = self.ego2world()
         return local @ T[:2, :2].T + T[:2, 3]
 
-    def is_offroad(self) -> bool:
-        """Whether any corner of the ego footprint lies outside the drivable area."""
-        return not bool(np.all(self.map.is_drivable(self.ego_footprint())))
+    def is_offroad(self, footprint: np.ndarray | None = None) -> bool:
+        """Whether any corner of the ego footprint lies outside the drivable area
+        (footprint: ego_footprint() now, if the caller has it)."""
+        corners = self.ego_footprint() if footprint is None else footprint
+        return not bool(np.all(self.map.is_drivable(corners)))
 
     # --- actors ---------------------------------------------------------------------
     def actor_states(self) -> list[ActorState]:
