@@ -145,7 +145,9 @@ class BridgeADPlanner:
         return torch.cat(out)[None]
 
     # --- plan ---------------------------------------------------------------------------
-    @torch.no_grad()
+    # inference_mode, not no_grad: the same values without autograd's per-op bookkeeping
+    # (version counters, views), ~6 % of the forward on this CPU (docs/campaigns.md, Performance).
+    @torch.inference_mode()
     def plan(self, observation: Observation) -> Plan:
         torch.set_num_threads(self.num_threads)
         out = self.model(*self.prepare(observation))

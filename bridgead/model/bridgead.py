@@ -11,6 +11,8 @@ Mp planning queries (plan_modes x 3 commands), T_mot, T_plan, C channels.
 
 from __future__ import annotations
 
+import math
+
 import torch
 from torch import nn
 
@@ -273,10 +275,13 @@ def validate_inputs(cfg: BridgeADConfig, images: torch.Tensor, intrinsics: torch
     for name, shape in shapes.items():
         if tuple(tensors[name].shape) != shape:
             raise ValueError(f"{name} has shape {tuple(tensors[name].shape)}, expected {shape}")
+    # The images' range in one pass: a NaN makes its min NaN, an infinity its min or max
+    # infinite, so the images need no isfinite pass of their own (the largest input).
+    lo, hi = (float(v) for v in torch.aminmax(images))
     for name, t in tensors.items():
-        if t.is_floating_point() and not bool(torch.isfinite(t).all()):
+        finite = math.isfinite(lo) and math.isfinite(hi) if t is images else bool(torch.isfinite(t).all())
+        if t.is_floating_point() and not finite:
             raise ValueError(f"{name} contains NaN or infinite values")
-    lo, hi = float(images.min()), float(images.max())
     if lo < -1e-3 or hi > 1.0 + 1e-3:
         raise ValueError(f"images must be floats in [0, 1], got values in [{lo:.3g}, {hi:.3g}] "
                          "(divide 8-bit images by 255)")
