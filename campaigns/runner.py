@@ -142,6 +142,9 @@ class SimResult:
     wall_s: float = 0.0
     steps: int = 0                           # physics steps driven
     ctrl_every: int = 1                      # physics steps per control step
+    # "run": every figure above; "distance": only what a progress reference is read for
+    # (collision, sim_time, steps, times, s_route; the rest at its defaults), see MEASURES.
+    measured: str = "run"
 
 
 class _RunMetrics(LoopHooks):
@@ -149,8 +152,9 @@ class _RunMetrics(LoopHooks):
     passing each event on to the run's RunHooks."""
 
     def __init__(self, world, route, target_id: int | None, traj_every: int, res: SimResult,
-                 hooks: RunHooks | None):
+                 hooks: RunHooks | None, distance_only: bool = False):
         self.world, self.route, self.target_id = world, route, target_id
+        self.distance_only = distance_only   # stations and times only (a progress reference)
         self.step_every = traj_every   # the loop calls on_step (the trajectory samples) at this period
         self.res, self.hooks = res, hooks
         self.times: list[float] = []
@@ -183,6 +187,8 @@ class _RunMetrics(LoopHooks):
         self.times.append(t)
         self.stations.append(float(s_route))
         self.vels.append(state.velocity_world)
+        if self.distance_only:
+            return
         res.max_lateral_offset = max(res.max_lateral_offset, abs(float(l_route)))
         res.max_lat_accel = max(res.max_lat_accel, abs(state.vx * state.yaw_rate))
         footprint = np.asarray(self.world.ego_footprint(), dtype=float)
@@ -203,6 +209,8 @@ class _RunMetrics(LoopHooks):
                 res.min_ttc_s = ttc
 
     def on_step(self, step, state) -> None:
+        if self.distance_only:
+            return
         _sample_trajectory(self.world, state, self.target_id, self.res,
                            self.actor_states() if self.target_id is not None else None)
 
@@ -217,6 +225,10 @@ def _build_safety(spec: dict[str, Any]):
 # "steps": exactly `n_steps` physics steps, or to a collision (the expert reference, which
 # needs to reach only as far as the run it is the reference of).
 END_RULES = ("threat", "steps")
+# "run": every figure of a run's row; "distance": the stations and times alone, what the
+# expert reference is read for (its distance by a time: `_expert_distance`), which skips
+# the per-step measurements (0.06 s of its ~0.4 s a run; docs/campaigns.md, Performance).
+MEASURES = ("run", "distance")
 
 
 @dataclass
@@ -244,7 +256,7 @@ class Simulation:
 
 def start_simulation(campaign: Campaign, scenario: ScenarioSpec, draw: Draw, privileged: bool, images: bool,
                      hooks: RunHooks | None = None, end_rule: str = "threat",
-                     n_steps: int | None = None, run_seed: int = 0) -> Simulation:
+                     n_steps: int | None = None, run_seed: int = 0, measure: str = "run") -> Simulation:
     """Build the world of a draw, the campaign's tracker and the run's measurements (see
     `simulate`); the world is closed again if anything after it fails. run_seed: the seed of
     the run's light and actor looks (render.appearance random)."""
@@ -252,6 +264,8 @@ def start_simulation(campaign: Campaign, scenario: ScenarioSpec, draw: Draw, pri
         raise ValueError(f"end_rule must be one of {END_RULES}, got {end_rule!r}")
     if (end_rule == "steps") != (n_steps is not None):
         raise ValueError('n_steps is given with end_rule "steps", and only with it')
+    if measure not in MEASURES:
+        raise ValueError(f"measure must be one of {MEASURES}, got {measure!r}")
     from campaigns.appearance import keep_clear_points, run_appearance
     from controllers import build_tracker
     from worlds import build_world
@@ -278,8 +292,9 @@ def start_simulation(campaign: Campaign, scenario: ScenarioSpec, draw: Draw, pri
             watch = ThreatWatch(world, n_steps * dt, (n_steps + n_extra) * dt)
             extension = Extension(n_extra, watch.unresolved) if watch.targets else None
 
-        res = SimResult()
-        metrics = _RunMetrics(world, route, target_id, traj_every, res, hooks)
+        res = SimResult(measured=measure)
+        metrics = _RunMetrics(world, route, target_id, traj_every, res, hooks,
+                              distance_only=measure == "distance")
         return Simulation(world, tracker, route, n_steps, extension, metrics, res, target_id, privileged,
                           images, wall0)
     except BaseException:
@@ -303,12 +318,15 @@ def finish_simulation(sim: Simulation, end: LoopEnd) -> SimResult:
     times.append(res.sim_time)
     stations.append(float(s_route))
     vels.append(state.velocity_world)
+    res.times, res.s_route = np.array(times), np.array(stations)
+    if metrics.distance_only:
+        res.wall_s = time.perf_counter() - sim.wall0
+        return res
     actors = world.actor_states() if target_id is not None else None
     _sample_trajectory(world, state, target_id, res, actors)
     if target_id is not None:
         res.min_target_distance = _target_gap(np.asarray(world.ego_footprint(), dtype=float), actors,
                                               target_id, res.min_target_distance)
-    res.times, res.s_route = np.array(times), np.array(stations)
     # Jerk from the control-rate samples only: the final sample carries the contact impulse.
     res.max_abs_jerk = _max_jerk(np.array(times[:-1]), np.array(vels[:-1]))
     res.comfort = comfort_extremes(np.array(metrics.score_samples, dtype=float).reshape(-1, 3))
@@ -318,16 +336,17 @@ def finish_simulation(sim: Simulation, end: LoopEnd) -> SimResult:
 
 def simulate(campaign: Campaign, scenario: ScenarioSpec, draw: Draw, planner, deadline: float,
              hooks: RunHooks | None = None, safety=None, job: RunJob | None = None,
-             end_rule: str = "threat", n_steps: int | None = None, run_seed: int | None = None) -> SimResult:
+             end_rule: str = "threat", n_steps: int | None = None, run_seed: int | None = None,
+             measure: str = "run") -> SimResult:
     """Drive one run through the shared loop (campaigns.loop); raises on run errors (the
     caller turns them into error rows). end_rule: END_RULES (n_steps, physics steps, with
     "steps" only). run_seed: the seed of the run's light and actor looks (render.appearance
-    random; None: job's seed, else 0). The hooks' optional `on_loop_end(world)` sees the
-    world after the last step, before it closes."""
+    random; None: job's seed, else 0). measure: MEASURES. The hooks' optional
+    `on_loop_end(world)` sees the world after the last step, before it closes."""
     if run_seed is None:
         run_seed = job.seed if job is not None else 0
     sim = start_simulation(campaign, scenario, draw, bool(getattr(planner, "privileged", False)),
-                           needs_images(planner), hooks, end_rule, n_steps, run_seed)
+                           needs_images(planner), hooks, end_rule, n_steps, run_seed, measure)
     world = sim.world
     try:
         end = run_loop(world, sim.tracker, planner, sim.n_steps, sim.observe, hooks=sim.metrics,
@@ -537,14 +556,20 @@ def reference_rollout(kind: str, campaign: Campaign, scenario: ScenarioSpec, see
     the end of the run it is the reference of): a cached expert rollout that reached at
     least as far, or that collided (it would get no further), serves; a longer one is the
     same rollout up to there, the loop being deterministic, so its samples up to that
-    control step are the shorter one's and the rows do not depend on which the cache held."""
+    control step are the shorter one's and the rows do not depend on which the cache held.
+    The expert's rollout measures its stations and times only (MEASURES "distance"): the
+    loop is the same, so they are bitwise those of a fully measured run (a cached expert
+    run of the expert planner serves as well)."""
     from campaigns.planners.expert import ExpertPlanner
     from campaigns.planners.simple import NoActionPlanner
 
-    planners = {"no_action": (NoActionPlanner, "threat"), "expert": (ExpertPlanner, "steps")}
+    # (planner, end rule, measure): no_action's rollout is also the no_action planner's own
+    # run (its row), measured in full; the expert's is read for its distance alone.
+    planners = {"no_action": (NoActionPlanner, "threat", "run"),
+                "expert": (ExpertPlanner, "steps", "distance")}
     if kind not in planners:
         raise ValueError(f"unknown reference {kind!r}; known: {', '.join(planners)}")
-    planner_cls, end_rule = planners[kind]
+    planner_cls, end_rule, measure = planners[kind]
     if (end_rule == "steps") != (until_steps is not None):
         raise ValueError(f"the {kind} reference takes until_steps" if kind == "expert"
                          else f"the {kind} reference takes no until_steps")
@@ -555,7 +580,7 @@ def reference_rollout(kind: str, campaign: Campaign, scenario: ScenarioSpec, see
         if isinstance(hit, SimResult) and (until_steps is None or hit.collided or hit.steps >= until_steps):
             return hit
     res = simulate(campaign, scenario, draw, planner_cls(), deadline, end_rule=end_rule, n_steps=until_steps,
-                   run_seed=seed)
+                   run_seed=seed, measure=measure)
     if key is not None:
         _store(cache, key, res)
     return res

@@ -261,3 +261,25 @@ def test_a_cache_that_cannot_be_written_costs_the_run_nothing(campaign, tmp_path
     with pytest.warns(UserWarning, match="reference cache: not stored"):
         row = execute_run(campaign, job, RunOptions(keep_trajectory=False, reference_cache=str(blocked)))
     assert row["status"] == "ok", row["error"]
+
+
+def test_the_expert_reference_measures_its_distance_alone_and_bitwise(campaign):
+    """The expert's reference rollout records stations and times only (its per-step
+    measurements skipped): they, its length and its collision are bitwise those of the
+    same rollout measured in full; the run's other figures stay at their defaults."""
+    from campaigns.planners.expert import ExpertPlanner
+    from campaigns.runner import reference_rollout
+
+    job = plan_jobs(campaign)[0]
+    sc = campaign.scenario(job.scenario_id)
+    draw = draw_jitter(sc, job.seed, 0)
+    deadline = time.perf_counter() + 600
+    ref = reference_rollout("expert", campaign, sc, job.seed, draw, deadline, None, until_steps=2000)
+    full = simulate(campaign, sc, draw, ExpertPlanner(), deadline, end_rule="steps", n_steps=2000,
+                    run_seed=job.seed)
+    assert ref.measured == "distance" and full.measured == "run"
+    assert (ref.times == full.times).all() and (ref.s_route == full.s_route).all()
+    assert (ref.steps, ref.collided, ref.sim_time) == (full.steps, full.collided, full.sim_time)
+    assert full.ego_xy and full.comfort and not ref.ego_xy and not ref.comfort
+    with pytest.raises(ValueError, match="measure must be one of"):
+        simulate(campaign, sc, draw, ExpertPlanner(), deadline, measure="everything")
