@@ -227,7 +227,8 @@ def _build_safety(spec: dict[str, Any]):
 END_RULES = ("threat", "steps")
 # "run": every figure of a run's row; "distance": the stations and times alone, what the
 # expert reference is read for (its distance by a time: `_expert_distance`), which skips
-# the per-step measurements (0.06 s of its ~0.4 s a run; docs/campaigns.md, Performance).
+# the per-step measurements (the rollout about a quarter faster; docs/campaigns.md,
+# Performance).
 MEASURES = ("run", "distance")
 
 
