@@ -152,9 +152,9 @@ class _RunMetrics(LoopHooks):
     passing each event on to the run's RunHooks."""
 
     def __init__(self, world, route, target_id: int | None, traj_every: int, res: SimResult,
-                 hooks: RunHooks | None, distance_only: bool = False):
+                 hooks: RunHooks | None):
         self.world, self.route, self.target_id = world, route, target_id
-        self.distance_only = distance_only   # stations and times only (a progress reference)
+        self.distance_only = res.measured == "distance"   # stations and times only (MEASURES)
         self.step_every = traj_every   # the loop calls on_step (the trajectory samples) at this period
         self.res, self.hooks = res, hooks
         self.times: list[float] = []
@@ -294,8 +294,7 @@ def start_simulation(campaign: Campaign, scenario: ScenarioSpec, draw: Draw, pri
             extension = Extension(n_extra, watch.unresolved) if watch.targets else None
 
         res = SimResult(measured=measure)
-        metrics = _RunMetrics(world, route, target_id, traj_every, res, hooks,
-                              distance_only=measure == "distance")
+        metrics = _RunMetrics(world, route, target_id, traj_every, res, hooks)
         return Simulation(world, tracker, route, n_steps, extension, metrics, res, target_id, privileged,
                           images, wall0)
     except BaseException:
@@ -320,17 +319,15 @@ def finish_simulation(sim: Simulation, end: LoopEnd) -> SimResult:
     stations.append(float(s_route))
     vels.append(state.velocity_world)
     res.times, res.s_route = np.array(times), np.array(stations)
-    if metrics.distance_only:
-        res.wall_s = time.perf_counter() - sim.wall0
-        return res
-    actors = world.actor_states() if target_id is not None else None
-    _sample_trajectory(world, state, target_id, res, actors)
-    if target_id is not None:
-        res.min_target_distance = _target_gap(np.asarray(world.ego_footprint(), dtype=float), actors,
-                                              target_id, res.min_target_distance)
-    # Jerk from the control-rate samples only: the final sample carries the contact impulse.
-    res.max_abs_jerk = _max_jerk(np.array(times[:-1]), np.array(vels[:-1]))
-    res.comfort = comfort_extremes(np.array(metrics.score_samples, dtype=float).reshape(-1, 3))
+    if not metrics.distance_only:
+        actors = world.actor_states() if target_id is not None else None
+        _sample_trajectory(world, state, target_id, res, actors)
+        if target_id is not None:
+            res.min_target_distance = _target_gap(np.asarray(world.ego_footprint(), dtype=float), actors,
+                                                  target_id, res.min_target_distance)
+        # Jerk from the control-rate samples only: the final sample carries the contact impulse.
+        res.max_abs_jerk = _max_jerk(np.array(times[:-1]), np.array(vels[:-1]))
+        res.comfort = comfort_extremes(np.array(metrics.score_samples, dtype=float).reshape(-1, 3))
     res.wall_s = time.perf_counter() - sim.wall0
     return res
 

@@ -360,11 +360,12 @@ class World:
         mujoco.mj_step(self.model, d)  # contacts use the actors' poses at t
         t_new = d.time
         vx, vy = car._vel_view.tolist()                       # read once for the check and the car
-        # The divergence check's fast path inline (it runs every step): a finite, sane speed
-        # and a time that advanced with no instability warning.
+        # MuJoCo resets the data (time back to 0) when it finds a bad qpos / qvel / qacc and
+        # counts a warning: a finite, sane speed and a time that advanced with no instability
+        # warning is the cheap check every step; anything else is looked at closer.
         if not (math.isfinite(vx + vy) and abs(vx) < 200.0 and abs(vy) < 200.0 and t_new > t
                 and not any(self._unstable_counts.tolist())):
-            self._check_divergence(t)
+            self._raise_divergence(t, vx, vy)
         self._move_actors(t_new)       # actors (and the next step's contacts) at the new time
         car.after_step(self.dt, (vx, vy))
         if scan and d.ncon and (self._gate == "near" or self._sensordata[self._touch] > 0):
@@ -395,14 +396,10 @@ class World:
             state = self.step(actuation)
         return state
 
-    def _check_divergence(self, t_before: float) -> None:
-        """MuJoCo resets the data (time back to 0) when it finds a bad qpos / qvel / qacc and
-        counts a warning; a time that did not advance is the cheap sign to look closer."""
+    def _raise_divergence(self, t_before: float, vx: float, vy: float) -> None:
+        """Raise PhysicsDivergence naming what went wrong in the step from t_before (s)
+        that failed advance's cheap check; (vx, vy) m/s the ego's world velocity after it."""
         d = self.data
-        vx, vy = self.car._vel_view.tolist()
-        fine = math.isfinite(vx + vy) and abs(vx) < 200.0 and abs(vy) < 200.0
-        if fine and d.time > t_before and not any(self._unstable_counts.tolist()):
-            return
         for w in _UNSTABLE:
             if d.warning[w].number > 0:
                 raise PhysicsDivergence(

@@ -279,8 +279,10 @@ def validate_inputs(cfg: BridgeADConfig, images: torch.Tensor, intrinsics: torch
     # infinite, so the images need no isfinite pass of their own (the largest input).
     lo, hi = (float(v) for v in torch.aminmax(images))
     for name, t in tensors.items():
+        if not t.is_floating_point():
+            continue
         finite = math.isfinite(lo) and math.isfinite(hi) if t is images else bool(torch.isfinite(t).all())
-        if t.is_floating_point() and not finite:
+        if not finite:
             raise ValueError(f"{name} contains NaN or infinite values")
     if lo < -1e-3 or hi > 1.0 + 1e-3:
         raise ValueError(f"images must be floats in [0, 1], got values in [{lo:.3g}, {hi:.3g}] "
