@@ -609,7 +609,9 @@ def test_a_vehicle_starting_off_reads_no_heading_flip():
     expert.plan(standing)
     expert.plan(_turning_car_observation(0.5, 0.0, 0.0, v0=2.0))
     frame = RouteFrame(standing.route)
-    assert expert._manoeuvre(7, frame) is None            # one moving sample: nothing to fit
+    # One moving sample: no heading is read (no turn), only the speed it set off to.
+    yaw_rate, accel = expert._manoeuvre(7, frame)
+    assert yaw_rate == 0.0 and accel > 0.0
     obs = _turning_car_observation(1.0, 0.0, 0.0, v0=2.0)
     expert.plan(obs)
     yaw_rate, _ = expert._manoeuvre(7, frame)
@@ -887,3 +889,162 @@ def test_the_conflict_geometry_shared_by_a_plans_candidates_changes_no_answer():
     # not vacuous: some paths meet the car, some are clear, some pay a tangent cost
     assert any((first >= 0).any() for first, _ in costs) and any((first < 0).any() for first, _ in costs)
     assert any((extra > 0).any() for _, extra in costs)
+
+
+# ---------------------------------------------------------------- a vehicle pulling out
+# val-0073: a car leaving a driveway 14 m right of the road sets off at 2.2 s (2.6 m/s^2) to
+# cross at 8.6 m/s. Read as keeping its low speed (and at most 3 m/s faster), it seemed to
+# block the ego's lane for seconds; the expert swerved into the oncoming lane, where the car
+# was going, then braked hard (comfort 0 in both runs).
+
+def _pulling_out_observation(t: float, kind: str = "car", t_start: float = 0.25,
+                             accel: float = 2.5) -> Observation:
+    """Straight world, the ego on the reference line at s = 0 at 12 m/s; an actor standing
+    at (s, l) = (60, -14) facing across the road (+l) that sets off at t_start at accel."""
+    route = make_straight().routes["straight"]
+    e2w = ego_on_route(route, 0.0)
+    ego_xy, rot = e2w[:2, 3], e2w[:2, :2]
+    yaw = route.heading_at(60.0) + np.pi / 2
+    heading = np.array([np.cos(yaw), np.sin(yaw)])
+    dt = max(t - t_start, 0.0)
+    xy = np.asarray(route.position(60.0, -14.0)) + 0.5 * accel * dt**2 * heading
+    vel = accel * dt * heading
+    steps = PLAN_DT * np.arange(1, T_MOT + 1)
+    pred = ((xy[None] + vel[None] * steps[:, None]) - ego_xy) @ rot
+    centre = (xy - ego_xy) @ rot
+    size = (4.5, 1.9, 1.5) if kind == "car" else (0.6, 0.6, 1.75)
+    box = [centre[0], centre[1], size[2] / 2, *size, np.pi / 2]
+    gt = GroundTruth(boxes=np.array([box]), classes=[kind], velocities=(vel @ rot)[None],
+                     ids=np.array([5]), is_target=np.array([True]), predicted_xy=pred[None])
+    ego = EgoState(speed=12.0, velocity=np.array([12.0, 0.0]), acceleration=np.zeros(2),
+                   yaw_rate=0.0, canbus=np.zeros(16))
+    return Observation(timestamp=t, images={}, calibration={}, ego2world=e2w, ego_state=ego,
+                       route=route_ahead(route, 0.0), command=Command.STRAIGHT, ground_truth=gt)
+
+
+def _tracks_at_first_moving_sample(kind: str) -> dict:
+    expert = ExpertPlanner()
+    expert._remember(_pulling_out_observation(0.0, kind))                 # at rest
+    obs = _pulling_out_observation(0.5, kind)                             # 0.6 m/s, set off at 0.25 s
+    expert._remember(obs)
+    return expert._actor_tracks(obs, RouteFrame(obs.route))
+
+
+def test_a_vehicle_pulling_out_is_predicted_to_go_on_speeding_up():
+    """At its first moving sample a vehicle that set off from rest likely goes on speeding up
+    (up to pull_out_speed) and across the ego's lane; keeping its walking pace is the less
+    likely track."""
+    tracks = _tracks_at_first_moving_sample("car")
+    # Its velocity kept; speeding up at the rate its speed shows; at half that rate.
+    assert list(tracks["actor"]) == [0, 0, 0] and list(tracks["likely"]) == [False, True, True]
+    straight, speeding, slower = tracks["l"]
+    assert straight[-1] < -10.0                         # at 0.6 m/s it would not reach the road
+    assert speeding.max() > 2.0                         # across the ego's lane within the horizon
+    assert straight[-1] < slower[-1] < speeding[-1]
+    speed = np.hypot(*np.diff(np.stack([tracks["s"][1], speeding]), axis=1)) / PLAN_DT
+    assert speed.max() <= ExpertConfig().pull_out_speed + 1e-6
+
+
+def test_a_pedestrian_setting_off_is_no_vehicle_pulling_out():
+    """A pedestrian that starts walking keeps its likely straight line; its speeding up is
+    capped at max_speed_gain, not at a vehicle's road speed."""
+    tracks = _tracks_at_first_moving_sample("pedestrian")
+    assert list(tracks["likely"]) == [True, True]
+    speed = np.hypot(*np.diff(np.stack([tracks["s"][1], tracks["l"][1]]), axis=1)) / PLAN_DT
+    assert speed.max() <= 0.625 + ExpertConfig().max_speed_gain + 1e-6
+
+
+PULLING_OUT = """\
+name: pulling-out
+seed: 0
+runs_per_scenario: 2
+duration_s: 9
+planner: {name: expert}
+controller: {name: mpc}
+scenarios:
+  - id: pulling-out
+    type: side
+    world: {layout: straight, lanes: 2, lane_width_m: 3.6, length_m: 300.0}
+    ego: {speed_mps: 15.1}
+    actors:   # val-0073's target: standing 14 m right of the road until 2.2 s, then across
+      - kind: car
+        target: true
+        waypoints: [[0.0, 92.018, -14.378], [2.166, 92.018, -14.378], [2.416, 92.003, -14.301],
+                    [2.666, 91.958, -14.071], [2.916, 91.882, -13.686], [3.166, 91.775, -13.148],
+                    [3.416, 91.639, -12.456], [3.666, 91.471, -11.61], [3.916, 91.274, -10.61],
+                    [4.166, 91.046, -9.456], [4.416, 90.788, -8.149], [4.666, 90.499, -6.688],
+                    [4.916, 90.18, -5.073], [5.166, 89.83, -3.304], [5.416, 89.451, -1.381],
+                    [5.584, 89.178, 0.0], [11.706, 79.003, 51.499]]
+        jitter: {s_m: 1.0, time_s: 0.25}
+"""
+
+
+@pytest.mark.parametrize("run_index", [0, 1])
+def test_closed_loop_a_car_pulling_out_is_let_across_in_lane(tmp_path, run_index):
+    """Seen speeding up from its first moving sample, the car is let across in lane: no
+    collision, no swerve over the centre line towards where it is going (what the expert
+    did when the first moving sample's speed-up was read without the road-speed cap and
+    the half-rate track). How hard it brakes: docs/experiments.md (val-0073)."""
+    row = _first_run(tmp_path, PULLING_OUT, run_index)
+    assert not row["collided"] and row["oncoming_time_s"] == 0.0, row
+
+
+# ---------------------------------------------------------------- speed along the path
+# val-0098 / -0018: the ego turning left at a T-junction moved to the outer lane of the arm
+# (l = -3.3) to let an oncoming car pass. The speed profile was laid along the route's
+# stations, and 3.3 m outside a 13 m turn a station is 1.25 m of path: the car drove a
+# quarter faster than planned, through the turn at 6-8 m/s^2 lateral (comfort 0).
+
+def test_the_planned_speed_is_the_speed_along_the_path_off_the_route_in_a_turn():
+    from worlds.layouts import make_junction
+    route = make_junction().routes["left"]
+    mid, kappa = _route_curvature(RouteFrame(route_ahead(route, 0.0)), signed=True)
+    s_turn = float(mid[np.argmax(kappa)]) - 6.0                # just into the left turn
+    l_ego = -3.5                                               # its outside
+    e2w = ego_on_route(route, s_turn)
+    e2w[:2, 3] = np.asarray(route.position(s_turn, l_ego))
+    gt = GroundTruth(boxes=np.zeros((0, 7)), classes=[], velocities=np.zeros((0, 2)),
+                     ids=np.zeros(0, dtype=int), is_target=np.zeros(0, dtype=bool))
+    ego = EgoState(speed=5.0, velocity=np.array([5.0, 0.0]), acceleration=np.zeros(2),
+                   yaw_rate=0.0, canbus=np.zeros(16))
+    obs = Observation(timestamp=0.0, images={}, calibration={}, ego2world=e2w, ego_state=ego,
+                      route=route_ahead(route, s_turn), command=Command.LEFT, ground_truth=gt)
+    expert = ExpertPlanner(ExpertConfig(lane_offsets=(l_ego,)))
+    expert._target_l = l_ego
+    traj = expert.plan(obs).trajectory                          # (T_PLAN, 2) ego frame
+    speed = np.linalg.norm(np.diff(np.vstack([np.zeros(2), traj]), axis=0), axis=1) / PLAN_DT
+    assert speed[:4] == pytest.approx(5.0, rel=0.02), speed    # 6.3 m/s along the stations
+
+
+# ---------------------------------------------------------------- a later pass
+# val-0016 run 1: a motorcycle oncoming on a one-lane road drifts into the ego's lane. The
+# pass over the centre line began at once, 3 s before the meeting, and kept the car beyond
+# the line for 2.55 s: driving-direction compliance 0 (more than 2 s). Keeping the lane
+# 10-20 m longer crosses the line later.
+
+ONE_LANE_DRIFT_IN = """\
+name: generated-val
+seed: 1000000
+runs_per_scenario: 2
+duration_s: 9
+planner: {name: expert}
+controller: {name: mpc}
+scenarios:
+  - id: val-0016-frontal-drift_in-junction
+    type: frontal
+    world: {layout: junction, lanes: 1, lane_width_m: 3.5, junction_angle_deg: 61.0, length_m: 300.0}
+    ego: {speed_mps: 10.514}
+    actors:
+      - kind: motorcycle
+        target: true
+        waypoints: [[0.0, 69.63, 3.5], [0.378, 67.734, 3.5], [2.495, 57.877, -0.466], [32.0, -90.177, -0.466]]
+        jitter: {s_m: 5.0, l_m: 0.3}
+"""
+
+
+@pytest.mark.parametrize("run_index", [0, 1])
+def test_closed_loop_a_pass_over_the_centre_line_begins_late_enough(tmp_path, run_index):
+    """No collision, and at most 2 s beyond the centre line (1.9 s in both runs; 1.9 and
+    2.55 s when every pass began at once)."""
+    row = _first_run(tmp_path, ONE_LANE_DRIFT_IN, run_index)
+    assert not row["collided"] and row["oncoming_time_s"] <= 2.0, row["oncoming_time_s"]

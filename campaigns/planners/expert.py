@@ -52,6 +52,8 @@ from campaigns.planners.numeric import clip
 from campaigns.planners.route_frame import RouteFrame
 from controllers.interface import wrap_angle
 
+VEHICLE_CLASSES = ("car", "truck", "bus", "motorcycle")   # of bridgead.interface.ACTOR_CLASSES
+
 
 @dataclass(frozen=True)
 class ExpertConfig:
@@ -75,6 +77,10 @@ class ExpertConfig:
     # m, how far a pass beyond the centre line holds its lane before the way back begins
     # (after reaching it; the way back over a comfortable or an evasive length)
     return_holds_m: tuple[float, ...] = (0.0, 10.0, 20.0)
+    # m: a pass beyond the centre line may also begin this far ahead, the car keeping its
+    # lane until then: crossing the line later (and so spending less time beyond it, what
+    # the driving-direction compliance counts) where the way is clear until then.
+    pass_delays_m: tuple[float, ...] = (10.0, 20.0)
     # A standing actor ahead within ttc_horizon_s is passed with tangent_margin beside the
     # car's straight tangent (see _tangent_conflict; nuPlan's time-to-collision horizon, as
     # campaigns.metrics.TTC_THRESHOLD_S).
@@ -143,6 +149,19 @@ class ExpertConfig:
     accel_range: tuple[float, float] = (-6.0, 2.0)   # m/s^2, what an estimate is clipped to
     max_turn_to_road: float = float(np.pi / 2)   # rad, a turn ends across the road (into a crossing arm)
     max_speed_gain: float = 3.0       # m/s, an accelerating actor is extrapolated at most this much faster
+    # A vehicle that set off from rest within pull_out_window_s (seen slower than
+    # rest_speed, now moving) is pulling out, into the road: it likely goes on
+    # speeding up to a road speed, up to pull_out_speed (m/s), and keeping its present low
+    # speed is the less likely track (val-0073: a car leaving a driveway at 2.2 m/s, read as
+    # keeping that speed and at most 3 m/s faster, seemed to block the lane for seconds; the
+    # expert swerved into the oncoming lane, where the car went, then braked hard).
+    # It speeds up at what its speed shows, up to pull_out_accel (m/s^2; a firm pull-out,
+    # above accel_range's bound for traffic: read at 2.0, a car speeding up at 2.6 m/s^2
+    # seemed to arrive late enough to be passed in front, vsd-0023).
+    rest_speed: float = 0.1           # m/s
+    pull_out_window_s: float = 4.0    # s
+    pull_out_speed: float = 10.0      # m/s
+    pull_out_accel: float = 3.0       # m/s^2
     lane_change_lat_speed: float = 0.25   # m/s across the road: an actor heading along it changes lanes
     # A lane-changing actor that crossed a lane's centre within manoeuvre_window_s and is
     # still within this fraction of a lane width past it is settling into that lane.
@@ -245,18 +264,20 @@ class ExpertPlanner:
         # Each actor's recent world states (t, x, y, yaw, speed), oldest first: the past its
         # manoeuvre is read from (privileged like its box: what it did so far, no script).
         self._history: dict[int, list[tuple[float, float, float, float, float]]] = {}
+        # The last time (s) each actor was seen at rest (slower than rest_speed).
+        self._at_rest: dict[int, float] = {}
 
     # ------------------------------------------------------------------ scene
     def _remember(self, obs: Observation) -> None:
         """Adds the actors' world states now to their histories, keeping the last
         manoeuvre_window_s (a second observation at the same time replaces the first; one
-        from an earlier time starts every history afresh)."""
+        from an earlier time starts every history afresh), and when each was last at rest."""
         gt = obs.ground_truth
         t = float(obs.timestamp)
         if any(h[-1][0] > t + 1e-9 for h in self._history.values() if h):
-            self._history = {}
+            self._history, self._at_rest = {}, {}
         if gt is None or len(gt.ids) == 0:
-            self._history = {}
+            self._history, self._at_rest = {}, {}
             return
         boxes = np.asarray(gt.boxes, dtype=float)
         xy = ego_to_world(obs.ego2world, boxes[:, :2])
@@ -268,7 +289,17 @@ class ExpertPlanner:
                  if t - self.cfg.manoeuvre_window_s - 1e-6 <= x[0] < t - 1e-9]
             h.append((t, float(xy[n, 0]), float(xy[n, 1]), float(boxes[n, 6] + ego_yaw), float(speed[n])))
             history[int(actor_id)] = h
+            if speed[n] < self.cfg.rest_speed:
+                self._at_rest[int(actor_id)] = t
         self._history = history
+        self._at_rest = {a: t_rest for a, t_rest in self._at_rest.items() if a in history}
+
+    def _pulling_out(self, actor_id: int) -> bool:
+        """Whether an actor is moving, having been at rest within pull_out_window_s."""
+        h = self._history.get(int(actor_id), [])
+        t_rest = self._at_rest.get(int(actor_id))
+        return bool(h) and t_rest is not None and h[-1][4] >= self.cfg.rest_speed \
+            and h[-1][0] - t_rest <= self.cfg.pull_out_window_s + 1e-9
 
     def _moving_samples(self, actor_id: int) -> np.ndarray | None:
         """(M, 5) the actor's latest samples (t, x, y, yaw, speed) in a row at
@@ -280,22 +311,47 @@ class ExpertPlanner:
             moving.append(sample)
         return np.array(moving[::-1]) if len(moving) >= 2 else None
 
-    def _manoeuvre(self, actor_id: int, frame: RouteFrame) -> tuple[float, float] | None:
-        """(yaw rate relative to the road, rad/s; acceleration, m/s^2) of an actor, fitted
-        (least squares) over its recent samples, or None with fewer than two moving samples
-        in a row: a standing actor's heading says nothing (an actor starting off reports a
-        heading flipped by pi). The heading is read against the road's at the actor's
-        station, so that following a bend is no turn (the road-following reads that)."""
+    def _manoeuvre(self, actor_id: int, frame: RouteFrame,
+                   max_accel: float | None = None) -> tuple[float, float] | None:
+        """(yaw rate relative to the road, rad/s; acceleration, m/s^2, at most max_accel,
+        by default accel_range's) of an actor, fitted (least squares) over its recent
+        samples, or None with fewer than two moving samples in a row (one after rest:
+        _pull_out_accel): a standing actor's heading says nothing (an actor starting off
+        reports a heading flipped by pi). The heading is read against the road's at the
+        actor's station, so that following a bend is no turn (the road-following reads that)."""
         c = self.cfg
+        lo, hi = c.accel_range[0], c.accel_range[1] if max_accel is None else max_accel
         arr = self._moving_samples(actor_id)                               # (M, 5)
         if arr is None:
-            return None
+            return self._pull_out_accel(actor_id, hi)
         s, _ = frame.project(arr[:, 1:3])
         relative = np.unwrap(arr[:, 3] - frame.smooth_heading(s))
         yaw_rate = float(np.polyfit(arr[:, 0], relative, 1)[0])
         accel = float(np.polyfit(arr[:, 0], arr[:, 4], 1)[0])
-        return (float(clip(yaw_rate, -c.max_yaw_rate, c.max_yaw_rate)),
-                float(clip(accel, *c.accel_range)))
+        return (float(clip(yaw_rate, -c.max_yaw_rate, c.max_yaw_rate)), float(clip(accel, lo, hi)))
+
+    def _since_rest(self, actor_id: int) -> np.ndarray | None:
+        """(M, 5) an actor's samples from the last one at rest (slower than rest_speed) on,
+        where the latest is not: it set off within manoeuvre_window_s. None otherwise."""
+        c = self.cfg
+        h = self._history.get(int(actor_id), [])
+        if len(h) < 2 or h[-1][4] < c.rest_speed:
+            return None
+        arr = np.array(h)
+        rest = np.flatnonzero(arr[:, 4] < c.rest_speed)
+        return arr[rest[-1]:] if rest.size else None
+
+    def _pull_out_accel(self, actor_id: int, max_accel: float) -> tuple[float, float] | None:
+        """(0, acceleration m/s^2, at most max_accel) of an actor that set off from rest and
+        shows one moving sample so far: its speed, reliable where its heading is not yet,
+        fitted over the samples since rest (a car pulling out is seen speeding up half a
+        second before two moving samples would show it). None otherwise."""
+        c = self.cfg
+        arr = self._since_rest(actor_id)
+        if arr is None:
+            return None
+        accel = float(np.polyfit(arr[:, 0], arr[:, 4], 1)[0])
+        return (0.0, float(clip(accel, c.accel_range[0], max_accel))) if accel >= c.min_accel else None
 
     def _recent_turn(self, actor_id: int, frame: RouteFrame, lanes: RoadLanes,
                      bounds: np.ndarray | None = None, ego2world: np.ndarray | None = None) -> float | None:
@@ -362,19 +418,20 @@ class ExpertPlanner:
         return [], True
 
     def _manoeuvre_track(self, xy0: np.ndarray, yaw0: float, v0: float, yaw_rate: float, accel: float,
-                         off_road_axis: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+                         off_road_axis: float = 0.0, max_speed: float | None = None
+                         ) -> tuple[np.ndarray, np.ndarray]:
         """World xy (K, 2) and heading (K,) at 0, PLAN_DT, ... T_MOT * PLAN_DT s of an actor
         heading off_road_axis (rad) off the road's axis, turning at yaw_rate until it is
         max_turn_to_road off it (a turn ends across the road, into a crossing arm, not in a
-        U-turn) and changing speed at accel (down to a standstill, up to max_speed_gain
-        faster)."""
+        U-turn) and changing speed at accel (down to a standstill, up to max_speed, by
+        default max_speed_gain faster)."""
         c = self.cfg
         sub = 5                                                            # integration steps per PLAN_DT
         dt = PLAN_DT / sub
         t = np.arange(T_MOT * sub + 1) * dt
         psi = yaw0 + clip(yaw_rate * t, min(0.0, -c.max_turn_to_road - off_road_axis),
                              max(0.0, c.max_turn_to_road - off_road_axis))
-        v = clip(v0 + accel * t, 0.0, v0 + c.max_speed_gain)
+        v = clip(v0 + accel * t, 0.0, v0 + c.max_speed_gain if max_speed is None else max_speed)
         vel = v[:, None] * np.stack([np.cos(psi), np.sin(psi)], axis=1)
         xy = xy0 + np.concatenate([np.zeros((1, 2)), np.cumsum(0.5 * (vel[1:] + vel[:-1]) * dt, axis=0)])
         return xy[::sub], psi[::sub]
@@ -414,7 +471,14 @@ class ExpertPlanner:
         if bounds is None:
             bounds = self._boundaries(obs)
         for n, actor_id in enumerate(np.asarray(gt.ids).tolist()):
-            hypotheses, keeps_likely = self._hypotheses(self._manoeuvre(int(actor_id), frame))
+            pulling_out = gt.classes[n] in VEHICLE_CLASSES and self._pulling_out(int(actor_id))
+            hypotheses, keeps_likely = self._hypotheses(
+                self._manoeuvre(int(actor_id), frame, c.pull_out_accel if pulling_out else None))
+            max_speed = None
+            if pulling_out and any(a > 0 for _, a in hypotheses):
+                # How hard it goes on speeding up is uncertain: also at half the rate.
+                hypotheses += [(w, a / 2) for w, a in hypotheses if a > 0]
+                max_speed, keeps_likely = max(c.pull_out_speed, float(speed[n])), False
             if not hypotheses:
                 turn = self._recent_turn(int(actor_id), frame, lanes, bounds, obs.ego2world)
                 if turn is not None:
@@ -430,7 +494,8 @@ class ExpertPlanner:
                 off = float(wrap_angle(yaw_w[n] - frame.smooth_heading(frame.project(xy[n, 0])[0])))
                 off = float(wrap_angle(off - np.pi)) if abs(off) > np.pi / 2 else off
             for w, a in hypotheses:
-                hxy, hpsi = self._manoeuvre_track(xy[n, 0], float(yaw_w[n]), float(speed[n]), w, a, off)
+                hxy, hpsi = self._manoeuvre_track(xy[n, 0], float(yaw_w[n]), float(speed[n]), w, a, off,
+                                                  max_speed)
                 rows_xy.append(hxy)
                 rows_psi.append(hpsi)
                 actor.append(n)
@@ -680,21 +745,42 @@ class ExpertPlanner:
         return d.min(axis=1)
 
     # ------------------------------------------------------------------ profiles
-    def _speed_limit(self, frame: RouteFrame, s0: float, cruise: float) -> tuple[np.ndarray, np.ndarray]:
+    def _speed_limit(self, frame: RouteFrame, s0: float, cruise: float,
+                     l0: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
         """Allowed speed (K,) at route stations ahead of s0 (K,): the cruise speed, lowered
-        where the route bends (v^2 |curvature| <= max_lat_accel) and ahead of such bends
-        (reachable with curve_decel)."""
+        where the car's path bends (v^2 |curvature| <= max_lat_accel) and ahead of such bends
+        (reachable with curve_decel). The path is the route offset by l0 (m, left positive):
+        its curvature is k / (1 - k l0) for the route's signed curvature k, so on the inside
+        of a junction turn (an outer lane on a right turn) it is a third tighter."""
         c = self.cfg
-        curvature = _route_curvature(frame)
+        curvature = _route_curvature(frame, signed=True)
         if curvature is None:
             return np.array([s0, s0 + 1.0]), np.array([cruise, cruise])
-        mid, kappa = curvature
+        mid, signed = curvature
+        kappa = np.abs(signed) / np.maximum(1.0 - signed * l0, 0.2)
         v_curve = np.minimum(cruise, np.sqrt(c.max_lat_accel / np.maximum(kappa, 1e-6)))
         # Backward pass: v(s) <= sqrt(v(s')^2 + 2 b (s' - s)) for every s' ahead.
         v = v_curve.copy()
         for i in range(len(v) - 2, -1, -1):
             v[i] = min(v[i], np.sqrt(v[i + 1] ** 2 + 2 * c.curve_decel * (mid[i + 1] - mid[i])))
         return mid, v
+
+    @staticmethod
+    def _stations(dist: np.ndarray, s0: float, l0: float,
+                  curvature: tuple[np.ndarray, np.ndarray] | None) -> np.ndarray:
+        """Route stations past s0 (O, T+1) that distances dist (O, T+1, m along the car's
+        path) reach on the route offset by l0: a route metre is (1 - k l0) m of that path
+        (k the route's signed curvature), so the conflict checks see the car where the
+        speeds it drives put it. dist itself off the bends or in the lane (l0 = 0)."""
+        if curvature is None or l0 == 0.0:
+            return dist
+        mid, kappa = curvature
+        stretch = np.maximum(1.0 - kappa * l0, 0.2)                          # (M,) path m per route m
+        if np.abs(stretch - 1.0).max() < 1e-9:
+            return dist
+        grid = np.linspace(0.0, 1.5 * float(dist.max()) + 1.0, 301)          # (G,) stations past s0
+        along = np.concatenate([[0.0], np.cumsum(np.diff(grid) * np.interp(s0 + grid[:-1], mid, stretch))])
+        return np.interp(dist, along, grid)
 
     def _options(self, v0: float, a0: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Per longitudinal option (O,): its deceleration (m/s^2; 0 for option 0, the cruise
@@ -885,18 +971,22 @@ class ExpertPlanner:
         bounds = self._boundaries(observation)
         tracks = self._actor_tracks(observation, frame, bounds)
         a0 = self._planned_accel(float(observation.timestamp))
-        s_prof = self._profiles(v0, cruise, self._speed_limit(frame, s0, cruise), s0, a0)   # (O, T+1)
+        dist = self._profiles(v0, cruise, self._speed_limit(frame, s0, cruise, l0), s0, a0)   # (O, T+1)
+        s_prof = self._stations(dist, s0, l0, curvature)                  # (O, T+1) route stations
         v_ref = max(v0, cruise, 3.0)
         option_costs = self._options(v0, a0)[3]
         geometry = None if tracks is None else self._conflict_geometry(s_prof, s0, tracks)
 
         def candidate(lt: float, length: float, evasive: bool,
-                      back: tuple[float, float, float] | None = None):
-            """(cost, lt, length, option, lpath, back, evasive) of the lateral path to lt over
-            length (and back, given (station, l, length) of a way back), None where it leaves
+                      back: tuple[float, float, float] | None = None, delay: float = 0.0):
+            """(cost, lt, length, option, lpath, back, evasive, delay) of the lateral path to
+            lt over length (and back, given (station, l, length) of a way back), beginning
+            delay m ahead (the car keeping l0 until then, straight); None where it leaves
             the road."""
+            slope, bend = (dl0, ddl0) if delay == 0.0 else (0.0, 0.0)
+
             def lpath(s):
-                return _lateral_path(s, s0, l0, dl0, lt, length, ddl0, back)
+                return _lateral_path(s, s0 + delay, l0, slope, lt, length, bend, back)
             if bounds is not None:
                 ss = s0 + np.linspace(0.0, max(s_prof[0, -1], length) + c.ego_length, 40)
                 pts = frame.position(ss, lpath(ss))
@@ -913,7 +1003,7 @@ class ExpertPlanner:
                     first, unlikely_extra, tight = first_t, extra_t, c.tight_cost
                     free = np.flatnonzero(first < 0)
             if free.size:   # the gentlest clear option, preferring one clear of every hypothesis
-                v_end = np.diff(s_prof[free, -2:], axis=1)[:, 0] / c.dt
+                v_end = np.diff(dist[free, -2:], axis=1)[:, 0] / c.dt
                 costs = option_costs[free] + c.stop_cost * ((free > 0) & (v_end < 0.5)) \
                     + unlikely_extra[free]
                 opt = int(free[np.argmin(costs)])
@@ -940,7 +1030,7 @@ class ExpertPlanner:
                 # car is, throws away the room it has won (and the flip-flop cost crashes).
                 if (lt - l0) * (self._target_l - l0) < 0 and abs(self._target_l - l0) > 0.5:
                     cost += c.reversal_cost
-            return cost, lt, length, opt, lpath, back, evasive
+            return cost, lt, length, opt, lpath, back, evasive, delay
 
         candidates = []
         offsets = c.lane_offsets if c.lane_offsets is not None else lane_targets(lanes, c.kerb_side_offset)
@@ -959,21 +1049,25 @@ class ExpertPlanner:
                 if dl0 * (lt - l0) > 1e-6:
                     length = float(clip(2.5 * abs(lt - l0) / abs(dl0), c.min_change_m, length))
                 candidates.append(candidate(lt, length, evasive))
+                if lt > lanes.centre_line_l and l0 < lanes.centre_line_l and abs(dl0) < 0.01 \
+                        and abs(ddl0) < 1e-3:   # keeping a lane: the pass may begin later
+                    candidates += [candidate(lt, length, evasive, delay=d) for d in c.pass_delays_m]
         candidates = [x for x in candidates if x is not None]
         # Beyond the centre line, a way back to the own lane once past the threat (what a
         # driver overtaking does): evaluated where the best path so far crosses the line or
         # none is clear, so that plans without such a detour are not slowed.
         best = min(candidates, key=lambda x: x[0]) if candidates else None
         if best is not None and (best[1] > lanes.centre_line_l or best[0] >= c.collision_cost / 2):
-            for _, lt, length, _, _, _, evasive in list(candidates):
+            for _, lt, length, _, _, _, evasive, delay in list(candidates):
                 if lt <= lanes.centre_line_l:
                     continue
                 for hold in c.return_holds_m:
-                    if length + hold >= s_prof[:, -1].max() + c.ego_length:   # begins beyond every
-                        break                                                  # footprint: the same path
+                    if delay + length + hold >= s_prof[:, -1].max() + c.ego_length:
+                        break   # it begins beyond every footprint: the same path
                     for back_len in (max(c.min_change_m, v_ref * c.comfort_change_s),
                                      max(c.min_change_m, v_ref * c.evasive_change_s)):
-                        way_back = candidate(lt, length, evasive, (s0 + length + hold, 0.0, back_len))
+                        way_back = candidate(lt, length, evasive, (s0 + delay + length + hold, 0.0, back_len),
+                                             delay)
                         if way_back is not None:
                             candidates.append(way_back)
         if not candidates:   # every path leaves the road (should not happen): stay and brake
@@ -981,19 +1075,31 @@ class ExpertPlanner:
 
             def lpath(s):
                 return _quintic(s, s0, l0, dl0, self._target_l, keep_len, ddl0)
-            candidates.append((c.collision_cost, self._target_l, 0.0, len(c.decels), lpath, None, False))
-        cost, lt, length, opt, lpath, back, _ = min(candidates, key=lambda x: x[0])
-        back_rel = None if back is None else (back[0] - s0, back[1], back[2])
-        self._prev_lateral = (pos.copy(), l0, dl0, lt, max(length, 1.0), ddl0, back_rel)
+            candidates.append((c.collision_cost, self._target_l, 0.0, len(c.decels), lpath, None, False, 0.0))
+        cost, lt, length, opt, lpath, back, _, delay = min(candidates, key=lambda x: x[0])
+        # The lateral profile is anchored where it begins (delay m ahead, on the car's l0).
+        if delay == 0.0:
+            anchor, slope, bend = pos.copy(), dl0, ddl0
+        else:
+            anchor, slope, bend = frame.position(s0 + delay, l0), 0.0, 0.0
+        back_rel = None if back is None else (back[0] - s0 - delay, back[1], back[2])
+        self._prev_lateral = (anchor, l0, slope, lt, max(length, 1.0), bend, back_rel)
         self._return_start = None if back is None else (frame.position(back[0], lt), back[1])
         self._target_l = lt
-        acc = np.gradient(np.gradient(s_prof[opt], c.dt), c.dt)
+        acc = np.gradient(np.gradient(dist[opt], c.dt), c.dt)
         self._prev_accel = (float(observation.timestamp), acc)
         self.last_choice = {"target_l": lt, "length": length, "option": opt, "cost": cost, "back": back_rel,
-                            "candidates": [(x[0], x[1], x[2], x[3], x[5]) for x in candidates]}
+                            "delay": delay,
+                            "candidates": [(x[0], x[1], x[2], x[3], x[5], x[7]) for x in candidates]}
 
-        times = np.arange(s_prof.shape[1]) * c.dt
-        s_wp = s0 + np.interp(PLAN_TIMES, times, s_prof[opt])                # (T_PLAN,)
+        # The waypoints: the chosen option's distances along the chosen path itself (its
+        # slope and offset included), so that the car drives the planned speeds.
+        times = np.arange(dist.shape[1]) * c.dt
+        d_wp = np.interp(PLAN_TIMES, times, dist[opt])                        # (T_PLAN,) m along the path
+        grid = s0 + np.linspace(0.0, 1.5 * float(d_wp[-1]) + 1.0, 301)       # (G,) stations
+        pts = frame.position(grid, lpath(grid))                              # (G, 2) world
+        arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
+        s_wp = np.interp(d_wp, arc, grid)
         world = frame.position(s_wp, lpath(s_wp))
         return Plan(trajectory=world_to_ego(observation.ego2world, world))
 
