@@ -745,15 +745,17 @@ class ExpertPlanner:
         return d.min(axis=1)
 
     # ------------------------------------------------------------------ profiles
-    def _speed_limit(self, frame: RouteFrame, s0: float, cruise: float,
-                     l0: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    def _speed_limit(self, frame: RouteFrame, s0: float, cruise: float, l0: float = 0.0,
+                     curvature: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Allowed speed (K,) at route stations ahead of s0 (K,): the cruise speed, lowered
         where the car's path bends (v^2 |curvature| <= max_lat_accel) and ahead of such bends
         (reachable with curve_decel). The path is the route offset by l0 (m, left positive):
         its curvature is k / (1 - k l0) for the route's signed curvature k, so on the inside
-        of a junction turn (an outer lane on a right turn) it is a third tighter."""
+        of a junction turn (an outer lane on a right turn) it is a third tighter. curvature:
+        the route's signed _route_curvature, if the caller has it."""
         c = self.cfg
-        curvature = _route_curvature(frame, signed=True)
+        if curvature is None:
+            curvature = _route_curvature(frame, signed=True)
         if curvature is None:
             return np.array([s0, s0 + 1.0]), np.array([cruise, cruise])
         mid, signed = curvature
@@ -971,7 +973,7 @@ class ExpertPlanner:
         bounds = self._boundaries(observation)
         tracks = self._actor_tracks(observation, frame, bounds)
         a0 = self._planned_accel(float(observation.timestamp))
-        dist = self._profiles(v0, cruise, self._speed_limit(frame, s0, cruise, l0), s0, a0)   # (O, T+1)
+        dist = self._profiles(v0, cruise, self._speed_limit(frame, s0, cruise, l0, curvature), s0, a0)
         s_prof = self._stations(dist, s0, l0, curvature)                  # (O, T+1) route stations
         v_ref = max(v0, cruise, 3.0)
         option_costs = self._options(v0, a0)[3]
