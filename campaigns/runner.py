@@ -103,11 +103,19 @@ def actor_specs(scenario: ScenarioSpec, draw: Draw) -> list[Any]:
 
 
 def shift_waypoints(waypoints, ds: float, dl: float, dt: float) -> list[tuple[float, float, float]]:
-    """Waypoints moved by (ds, dl) m and delayed by dt s. When the delay is negative and
-    puts waypoints before t = 0, the script starts at t = 0 where it would be then."""
+    """Waypoints moved by (ds, dl) m and their motion delayed by dt s. When the delay is
+    negative and puts waypoints before t = 0, the script starts at t = 0 where it would be
+    then. When it is positive and the script begins moving, the actor spends the delay
+    coming along its first segment's line at that segment's velocity: it reaches the
+    first waypoint dt late, moving, instead of standing there until dt and setting off
+    at full speed at once (a car crossing at 9 m/s seen at rest for 0.2 s, val-0082)."""
     t = np.array([w[0] for w in waypoints], dtype=float) + dt
     s = np.array([w[1] for w in waypoints], dtype=float) + ds
     l = np.array([w[2] for w in waypoints], dtype=float) + dl
+    if len(t) > 1 and dt > 0.0 and (s[1] != s[0] or l[1] != l[0]):
+        rate = dt / (t[1] - t[0])
+        start = (float(t[0] - dt), float(s[0] - (s[1] - s[0]) * rate), float(l[0] - (l[1] - l[0]) * rate))
+        return [start] + [(float(a), float(b), float(c)) for a, b, c in zip(t, s, l, strict=True)]
     if len(t) == 1 or t[0] >= 0.0:
         return [(float(max(a, 0.0)), float(b), float(c)) for a, b, c in zip(t, s, l, strict=True)]
     out = [(0.0, float(np.interp(0.0, t, s)), float(np.interp(0.0, t, l)))]

@@ -81,7 +81,16 @@ def test_time_jitter_never_moves_waypoints_before_zero():
     wps = shift_waypoints([(0.0, 10.0, -4.0), (2.0, 10.0, 0.0), (4.0, 10.0, 4.0)], 1.0, 0.5, -1.0)
     assert wps[0] == pytest.approx((0.0, 11.0, -1.5))
     assert [w[0] for w in wps] == pytest.approx([0.0, 1.0, 3.0])
-    assert shift_waypoints([(0.0, 5.0, 0.0), (1.0, 6.0, 0.0)], 0, 0, 0.5)[0][0] == 0.5
+
+
+def test_time_jitter_delays_a_moving_script_without_a_standing_start():
+    # Delayed by 0.5 s, a script moving at 1 m/s from t = 0 is 0.5 m back along its
+    # line at t = 0, already moving: it reaches its first waypoint at 0.5 s.
+    wps = shift_waypoints([(0.0, 5.0, 0.0), (1.0, 6.0, 1.0)], 0.0, 0.0, 0.5)
+    assert np.asarray(wps) == pytest.approx(np.array([(0.0, 4.5, -0.5), (0.5, 5.0, 0.0), (1.5, 6.0, 1.0)]))
+    # A script that begins standing still keeps standing through the delay.
+    held = shift_waypoints([(0.0, 5.0, 0.0), (1.0, 5.0, 0.0), (2.0, 6.0, 0.0)], 0.0, 0.0, 0.5)
+    assert np.asarray(held) == pytest.approx(np.array([(0.5, 5.0, 0.0), (1.5, 5.0, 0.0), (2.5, 6.0, 0.0)]))
 
 
 @pytest.fixture(scope="module")
