@@ -113,9 +113,10 @@ def shift_waypoints(waypoints, ds: float, dl: float, dt: float) -> list[tuple[fl
     s = np.array([w[1] for w in waypoints], dtype=float) + ds
     l = np.array([w[2] for w in waypoints], dtype=float) + dl
     if len(t) > 1 and dt > 0.0 and (s[1] != s[0] or l[1] != l[0]):
-        rate = dt / (t[1] - t[0])
-        start = (float(t[0] - dt), float(s[0] - (s[1] - s[0]) * rate), float(l[0] - (l[1] - l[0]) * rate))
-        return [start] + [(float(a), float(b), float(c)) for a, b, c in zip(t, s, l, strict=True)]
+        back = dt / (t[1] - t[0])     # the first segment extended back over the delay
+        t = np.concatenate([[t[0] - dt], t])
+        s = np.concatenate([[s[0] - (s[1] - s[0]) * back], s])
+        l = np.concatenate([[l[0] - (l[1] - l[0]) * back], l])
     if len(t) == 1 or t[0] >= 0.0:
         return [(float(max(a, 0.0)), float(b), float(c)) for a, b, c in zip(t, s, l, strict=True)]
     out = [(0.0, float(np.interp(0.0, t, s)), float(np.interp(0.0, t, l)))]
